@@ -1,0 +1,73 @@
+"""What every check shares: run the student's function, compare, name the mistake.
+
+A check builds its own inputs, runs the student's function and the library's
+reference on them, and on a mismatch looks for the known wrong variant that
+the student's output matches, so the message says what went wrong ("bootstraps
+from a terminal state") instead of printing two arrays.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+
+def run_student(function: Callable, *args, **kwargs):
+    """Call the student's function; a crash becomes a message naming the inputs.
+
+    ``NotImplementedError`` passes through unchanged: it means the TODO is not
+    done yet, which the notebook already says.
+    """
+    try:
+        return function(*args, **kwargs)
+    except NotImplementedError:
+        raise
+    except Exception as error:  # any crash of student code is reported, not hidden
+        shown = ", ".join([_short(a) for a in args] + [f"{k}={_short(v)}" for k, v in kwargs.items()])
+        raise AssertionError(
+            f"{getattr(function, '__name__', 'your function')}({shown}) raised "
+            f"{type(error).__name__}: {error}"
+        ) from error
+
+
+def _short(value) -> str:
+    if isinstance(value, np.ndarray):
+        return f"array(shape={value.shape})"
+    if isinstance(value, float):
+        return repr(round(value, 4))
+    text = repr(value)
+    if " at 0x" in text:  # default repr with a memory address: not deterministic
+        return type(value).__name__
+    return text if len(text) < 40 else text[:37] + "..."
+
+
+def close(actual, expected, atol: float = 1e-8) -> bool:
+    """True when ``actual`` has ``expected``'s shape and values (within ``atol``)."""
+    actual, expected = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+    return actual.shape == expected.shape and bool(np.allclose(actual, expected, atol=atol))
+
+
+def expect(actual, expected, *, what: str, mistakes: dict[str, object] | None = None,
+           atol: float = 1e-8) -> None:
+    """Pass when ``actual`` matches ``expected``; otherwise name the mistake.
+
+    ``mistakes`` maps a message ("uses the online network in the target") to
+    the output that mistake would produce on the same inputs. The first
+    mistake whose output ``actual`` matches is reported.
+    """
+    if close(actual, expected, atol):
+        return
+    for message, wrong in (mistakes or {}).items():
+        if close(actual, wrong, atol):
+            raise AssertionError(f"{what}: {message}")
+    raise AssertionError(f"{what}: expected {_values(expected)}, got {_values(actual)}")
+
+
+def _values(value) -> str:
+    return np.array2string(np.asarray(value, dtype=float), precision=4, threshold=12)
+
+
+def passed(name: str, detail: str) -> None:
+    """Print the one deterministic success line of a check."""
+    print(f"✔ {name}: {detail}")

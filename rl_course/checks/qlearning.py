@@ -1,0 +1,298 @@
+"""Checks for notebook 01: epsilon-greedy, the Q-learning and SARSA updates,
+the epsilon schedule and the training loop."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from rl_course import tabular
+from rl_course.checks._core import expect, passed, run_student
+
+
+# ----------------------------------------------------------------- epsilon-greedy
+def epsilon_greedy(student, seed: int = 0) -> None:
+    """Check ``epsilon_greedy(q_values, epsilon, rng) -> int``."""
+    name = "epsilon_greedy"
+    rng = np.random.default_rng(seed)
+    q_values = np.array([0.0, 0.0, 5.0, 0.0])
+    action = run_student(student, q_values.copy(), 0.0, rng)
+    if not isinstance(action, (int, np.integer)) or isinstance(action, bool):
+        raise AssertionError(f"{name}: return one action as an int, got {type(action).__name__} {action!r}")
+    if not 0 <= action < len(q_values):
+        raise AssertionError(f"{name}: action {action} is outside 0..{len(q_values) - 1}")
+
+    given = q_values.copy()
+    run_student(student, given, 0.5, rng)
+    if not np.array_equal(given, q_values):
+        raise AssertionError(f"{name}: it changed q_values; choosing an action must not modify the Q-table")
+
+    def frequencies(values, epsilon, n=20_000, generator_seed=seed):
+        generator = np.random.default_rng(generator_seed)
+        actions = [run_student(student, values, epsilon, generator) for _ in range(n)]
+        return np.bincount(actions, minlength=len(values)) / n
+
+    mixed = frequencies(q_values, 0.2)
+    p_greedy = mixed[2]  # the two classic mistakes first: they also fail the greedy test below
+    if abs(p_greedy - 0.4) < 0.015:
+        raise AssertionError(f"{name}: epsilon is the probability of exploring, not of acting greedily "
+                             "(the comparison with epsilon is reversed)")
+    if abs(p_greedy - 0.8) < 0.015:
+        raise AssertionError(f"{name}: exploration never picks the greedy action; a random action is "
+                             "drawn uniformly from *all* actions")
+
+    greedy = frequencies(q_values, 0.0, n=200)
+    if greedy[2] != 1.0:
+        raise AssertionError(f"{name}: with epsilon=0 it must always pick the greedy action "
+                             f"(here action 2 of {q_values}), it did so {greedy[2]:.0%} of the time")
+
+    tied = frequencies(np.array([1.0, 3.0, 3.0, 0.0]), 0.0, n=2_000)
+    if tied[1] == 1.0 or tied[2] == 1.0:
+        raise AssertionError(f"{name}: ties are always broken the same way (np.argmax takes the first); "
+                             "pick at random among all actions with the maximal Q-value")
+    if tied[0] + tied[3] > 0 or not (0.4 < tied[1] < 0.6):
+        raise AssertionError(f"{name}: with epsilon=0 and Q=[1, 3, 3, 0] actions 1 and 2 should each be "
+                             f"chosen half the time, got frequencies {np.round(tied, 3).tolist()}")
+
+    if abs(p_greedy - 0.85) > 0.015 or np.abs(mixed[[0, 1, 3]] - 0.05).max() > 0.01:
+        raise AssertionError(f"{name}: with epsilon=0.2 and 4 actions the greedy action should be chosen "
+                             f"with probability 0.8 + 0.2/4 = 0.85 and each other one with 0.05; got "
+                             f"{np.round(mixed, 3).tolist()}")
+
+    uniform = frequencies(q_values, 1.0)
+    if np.abs(uniform - 0.25).max() > 0.015:
+        raise AssertionError(f"{name}: with epsilon=1 every action should be equally likely, got "
+                             f"{np.round(uniform, 3).tolist()}")
+
+    np.random.seed(seed + 1)
+    first = frequencies(q_values, 0.5, n=200, generator_seed=seed + 2)
+    np.random.seed(seed + 3)
+    second = frequencies(q_values, 0.5, n=200, generator_seed=seed + 2)
+    if not np.array_equal(first, second):
+        raise AssertionError(f"{name}: draw random numbers from the rng argument, not from np.random or "
+                             "random, so that a seeded run is repeatable")
+    passed(name, "greedy, ties at random, explores with probability epsilon")
+
+
+# ----------------------------------------------------------------- TD updates
+def _transitions(rng: np.random.Generator, n_states: int, n_actions: int):
+    """Transitions covering the edge cases: terminal, self-loop, alpha=1, gamma=1."""
+    cases = []
+    for index in range(12):
+        state, next_state = rng.integers(n_states, size=2)
+        if index == 3:
+            next_state = state
+        cases.append(dict(state=int(state), action=int(rng.integers(n_actions)),
+                          reward=float(rng.normal()), next_state=int(next_state),
+                          terminated=bool(index % 3 == 1),
+                          alpha=1.0 if index == 5 else float(rng.uniform(0.1, 0.9)),
+                          gamma=1.0 if index == 7 else float(rng.uniform(0.5, 0.99))))
+    return cases
+
+
+def _check_update(student, reference, name: str, target_mistakes, seed: int, with_next_action: bool) -> None:
+    """Run a TD update on random tables; compare the updated Q(s, a) and the returned TD error.
+
+    The values of all transitions are compared at once, so a mistake is named
+    only when it explains every transition, not one by coincidence.
+    """
+    rng = np.random.default_rng(seed)
+    n_states, n_actions = 6, 3
+    got, expected, got_errors, expected_errors = [], [], [], []
+    wrong = {message: [] for message in target_mistakes}
+    wrong_no_alpha, wrong_sign, alphas = [], [], []
+    for case in _transitions(rng, n_states, n_actions):
+        q_table = rng.normal(size=(n_states, n_actions))
+        args = dict(case, next_action=int(rng.integers(n_actions))) if with_next_action else dict(case)
+        positional = [args[key] for key in ("state", "action", "reward", "next_state", "next_action",
+                                            "terminated", "alpha", "gamma") if key in args]
+        expected_table = q_table.copy()
+        expected_errors.append(reference(expected_table, *positional))
+        student_table = q_table.copy()
+        got_errors.append(run_student(student, student_table, *positional))
+        s, a = case["state"], case["action"]
+        where = (f"on the transition s={s}, a={a}, r={case['reward']:.3f}, s'={case['next_state']}, "
+                 f"terminated={case['terminated']}")
+        if np.array_equal(student_table, q_table):
+            raise AssertionError(f"{name}: q_table was not changed {where}; update it in place "
+                                 "(q_table[state, action] += ...), do not build a new table")
+        others = np.ones_like(q_table, dtype=bool)
+        others[s, a] = False
+        if not np.array_equal(student_table[others], q_table[others]):
+            raise AssertionError(f"{name}: it changed entries other than Q(state, action) {where}")
+        got.append(student_table[s, a])
+        expected.append(expected_table[s, a])
+        for message, mistake in target_mistakes.items():
+            wrong[message].append(mistake(q_table, args))
+        wrong_no_alpha.append(q_table[s, a] + expected_errors[-1])
+        wrong_sign.append(q_table[s, a] - args["alpha"] * expected_errors[-1])
+        alphas.append(args["alpha"])
+    wrong["forgets the learning rate: Q(s, a) must move by alpha * TD error, not jump to the target"] = wrong_no_alpha
+    wrong["the TD error has the wrong sign: it is target - Q(s, a), and Q(s, a) moves towards the target"] = wrong_sign
+    expect(got, expected, what=f"{name}: the updated Q(s, a) on 12 test transitions", mistakes=wrong)
+    if any(error is None for error in got_errors):
+        raise AssertionError(f"{name}: return the TD error (target - old Q(s, a)); it returned None")
+    expect(got_errors, expected_errors, what=f"{name}: the returned TD error", mistakes={
+        "returns alpha * TD error; return the TD error itself": np.multiply(alphas, expected_errors),
+        "returns the new Q(s, a); return the TD error": expected,
+    })
+
+
+def _moved_towards(target_of):
+    """The Q(s, a) that a wrong target would give, with the right learning-rate step."""
+    def wrong(q_table, args):
+        old = q_table[args["state"], args["action"]]
+        return old + args["alpha"] * (target_of(q_table, args) - old)
+    return wrong
+
+
+def _future(q_table, args, value_of_next):
+    return 0.0 if args["terminated"] else args["gamma"] * value_of_next(q_table, args)
+
+
+def q_learning_update(student, seed: int = 0) -> None:
+    """Check ``q_learning_update(q_table, state, action, reward, next_state, terminated, alpha, gamma)``."""
+    best_next = lambda q, args: q[args["next_state"]].max()
+    mistakes = {
+        "bootstraps from a terminal state: when terminated, the target is just the reward":
+            _moved_towards(lambda q, args: args["reward"] + args["gamma"] * best_next(q, args)),
+        "uses Q(s', a) for the next state; Q-learning bootstraps from max over a' of Q(s', a')":
+            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
+        "uses min over a' of Q(s', a'); the target takes the max":
+            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].min())),
+        "drops the discount: the next state's value is multiplied by gamma":
+            _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else best_next(q, args))),
+    }
+    _check_update(student, tabular.q_learning_update, "q_learning_update", mistakes, seed, with_next_action=False)
+    passed("q_learning_update", "target r + gamma max Q(s', .), no bootstrap from terminal states")
+
+
+def sarsa_update(student, seed: int = 0) -> None:
+    """Check ``sarsa_update(q_table, state, action, reward, next_state, next_action, terminated, alpha, gamma)``."""
+    mistakes = {
+        "uses max over a' of Q(s', a'), which is Q-learning's target; SARSA uses Q(s', next_action)":
+            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].max())),
+        "bootstraps from a terminal state: when terminated, the target is just the reward":
+            _moved_towards(lambda q, args: args["reward"] + args["gamma"] * q[args["next_state"], args["next_action"]]),
+        "uses Q(s', action) instead of Q(s', next_action)":
+            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
+    }
+    _check_update(student, tabular.sarsa_update, "sarsa_update", mistakes, seed, with_next_action=True)
+    passed("sarsa_update", "target r + gamma Q(s', a'), no bootstrap from terminal states")
+
+
+# ----------------------------------------------------------------- epsilon schedule
+def linear_epsilon(student, seed: int = 0) -> None:
+    """Check ``linear_epsilon(episode, n_episodes, start, end, decay_fraction) -> float``."""
+    name = "linear_epsilon"
+    rng = np.random.default_rng(seed)
+    settings = [(1000, 1.0, 0.05, 0.5), (10, 0.5, 0.1, 1.0)]
+    settings.append((int(rng.integers(50, 500)), float(rng.uniform(0.5, 1)), float(rng.uniform(0, 0.2)),
+                     float(rng.uniform(0.2, 0.9))))
+    for n_episodes, start, end, fraction in settings:
+        episodes = np.arange(n_episodes + 1)
+        got = [run_student(student, int(e), n_episodes, start, end, fraction) for e in episodes]
+        expected = [tabular.linear_epsilon(int(e), n_episodes, start, end, fraction) for e in episodes]
+        unclamped = start + episodes / (fraction * n_episodes) * (end - start)
+        expect(got, expected, atol=1e-9,
+               what=f"{name}(episode, n_episodes={n_episodes}, start={start:.3g}, end={end:.3g}, "
+                    f"decay_fraction={fraction:.3g}) over episodes 0..{n_episodes}",
+               mistakes={
+                   "keeps falling after the decay: epsilon stays at `end` once the decay is over":
+                       unclamped if fraction < 1 else np.nan,
+                   "decays over all n_episodes; it should reach `end` after decay_fraction * n_episodes":
+                       start + episodes / n_episodes * (end - start),
+                   "runs from end to start; epsilon starts high (explore) and falls":
+                       end + np.minimum(episodes / (fraction * n_episodes), 1) * (start - end),
+               })
+    passed(name, "start -> end linearly, then constant")
+
+
+# ----------------------------------------------------------------- training loop
+class Corridor(gym.Env):
+    """States 0..4 in a row; action 1 steps right, action 0 left; reaching 4 ends the episode with reward 1.
+
+    ``P`` holds its dynamics in the toy-text format, so value iteration gives Q*.
+    """
+
+    observation_space = gym.spaces.Discrete(5)
+    action_space = gym.spaces.Discrete(2)
+    P = {state: {action: [(1.0, min(max(state + 2 * action - 1, 0), 4), float(state == 3 and action == 1),
+                           state == 3 and action == 1)] for action in (0, 1)} for state in range(4)}
+    P[4] = {action: [(1.0, 4, 0.0, True)] for action in (0, 1)}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.position = 0
+        return self.position, {}
+
+    def step(self, action):
+        self.position = max(self.position + (1 if action == 1 else -1), 0)
+        terminated = self.position == 4
+        return self.position, float(terminated), terminated, False, {}
+
+
+class EndlessReward(gym.Env):
+    """One state, reward 1 at every step, never terminates: only a time limit ends it."""
+
+    observation_space = gym.spaces.Discrete(1)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return 0, {}
+
+    def step(self, action):
+        return 0, 1.0, False, False, {}
+
+
+def train_q_learning(student, seed: int = 0) -> None:
+    """Check ``train_q_learning(env, n_episodes, alpha, gamma, epsilon_at, seed) -> (q_table, returns)``."""
+    name = "train_q_learning"
+    corridor = gym.wrappers.TimeLimit(Corridor(), max_episode_steps=30)
+    called = []
+
+    def epsilon_at(episode):
+        called.append(episode)
+        return 0.3
+
+    result = run_student(student, corridor, 300, 0.5, 0.9, epsilon_at, seed)
+    if not (isinstance(result, tuple) and len(result) == 2):
+        raise AssertionError(f"{name}: return the pair (q_table, returns), got {type(result).__name__}")
+    q_table, returns = (np.asarray(part) for part in result)
+    if q_table.shape != (5, 2):
+        raise AssertionError(f"{name}: the Q-table must have shape (n_states, n_actions) = (5, 2) on a "
+                             f"5-state, 2-action environment, got {q_table.shape}")
+    if returns.shape != (300,):
+        raise AssertionError(f"{name}: returns must hold one return per episode, shape (300,), got {returns.shape}")
+    if sorted(set(called)) != list(range(300)):
+        raise AssertionError(f"{name}: call epsilon_at(episode) for every episode 0..n_episodes-1 and use "
+                             "it as the exploration rate")
+    if not q_table[1:].any():
+        raise AssertionError(f"{name}: only the start state's Q-values changed; after each step the next "
+                             "state becomes the current one (state = next_state)")
+    if q_table[4].any():
+        raise AssertionError(f"{name}: the terminal state's Q-values changed; never update from a state "
+                             "after the episode has ended")
+    optimal = tabular.value_iteration(Corridor(), gamma=0.9)[:4]
+    expect(q_table[:4], optimal, atol=0.02,
+           what=f"{name}: after 300 episodes on a 5-state corridor (gamma=0.9) Q should be close to Q*")
+    if not np.isin(returns, [0.0, 1.0]).all() or returns.sum() < 150:
+        raise AssertionError(f"{name}: returns[episode] must be the sum of the episode's rewards (0 or 1 "
+                             f"here, mostly 1 once learned); got values {np.unique(returns)[:5]}")
+
+    endless = gym.wrappers.TimeLimit(EndlessReward(), max_episode_steps=5)
+    q_table, returns = run_student(student, endless, 200, 0.5, 0.5, lambda episode: 0.5, seed)
+    if not np.allclose(returns, 5.0):
+        raise AssertionError(f"{name}: with reward 1 per step and a 5-step time limit every return is 5, "
+                             f"got {np.unique(returns)[:5]}")
+    if np.asarray(q_table).min() < 1.9:
+        raise AssertionError(f"{name}: it treats the time limit as terminal; pass `terminated` (not "
+                             "`terminated or truncated`) to the update, so truncated episodes still bootstrap")
+
+    again = [run_student(student, corridor, 50, 0.5, 0.9, lambda episode: 0.5, seed + 1) for _ in range(2)]
+    if not all(np.array_equal(a, b) for a, b in zip(*again)):
+        raise AssertionError(f"{name}: two runs with the same seed differ; draw every random number from "
+                             "rng = np.random.default_rng(seed) and reset episode i with seed + i")
+    passed(name, "converges to Q* on a corridor, bootstraps through time limits, repeatable")
+

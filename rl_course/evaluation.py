@@ -1,0 +1,62 @@
+"""Evaluate a policy on fixed seeds: the same seeds give the same table, every time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Per-episode results of :func:`evaluate`; episode ``i`` was reset with ``seeds[i]``."""
+
+    seeds: tuple[int, ...]
+    returns: np.ndarray  # (n_episodes,)
+    lengths: np.ndarray  # (n_episodes,)
+
+    @property
+    def mean(self) -> float:
+        return float(self.returns.mean())
+
+    @property
+    def std(self) -> float:
+        return float(self.returns.std())
+
+    def summary(self) -> dict:
+        """``{"episodes", "mean", "std", "min", "max"}`` of the returns."""
+        return {"episodes": len(self.seeds), "mean": round(self.mean, 4), "std": round(self.std, 4),
+                "min": round(float(self.returns.min()), 4), "max": round(float(self.returns.max()), 4)}
+
+    def table(self, max_rows: int = 10) -> str:
+        """A text table: one row per episode (the first ``max_rows``), then mean and std."""
+        lines = [f"{'seed':>8} {'return':>10} {'length':>7}"]
+        for seed, ret, length in list(zip(self.seeds, self.returns, self.lengths))[:max_rows]:
+            lines.append(f"{seed:>8} {ret:>10.2f} {length:>7d}")
+        if len(self.seeds) > max_rows:
+            lines.append(f"{'...':>8} ({len(self.seeds) - max_rows} more episodes)")
+        lines.append(f"{'mean':>8} {self.mean:>10.3f} {self.lengths.mean():>7.1f}")
+        lines.append(f"{'std':>8} {self.std:>10.3f}")
+        return "\n".join(lines)
+
+
+def evaluate(env: gym.Env, policy: Callable, seeds: Sequence[int]) -> Evaluation:
+    """Run ``policy(observation) -> action`` for one episode per seed.
+
+    The episode ends on termination or truncation (the environment's time
+    limit). Returns each episode's undiscounted return and length.
+    """
+    if len(seeds) == 0:
+        raise ValueError("evaluate needs at least one seed")
+    returns, lengths = np.zeros(len(seeds)), np.zeros(len(seeds), dtype=int)
+    for episode, seed in enumerate(seeds):
+        observation, _ = env.reset(seed=int(seed))
+        done = False
+        while not done:
+            observation, reward, terminated, truncated, _ = env.step(policy(observation))
+            returns[episode] += reward
+            lengths[episode] += 1
+            done = terminated or truncated
+    return Evaluation(tuple(int(s) for s in seeds), returns, lengths)

@@ -1,0 +1,99 @@
+"""Figures for the notebooks: learning curves, ablation grids, Q-tables.
+
+Every function returns a ``matplotlib.figure.Figure`` (made outside pyplot,
+so a notebook shows it once, as the cell's value) and never calls ``show``.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import matplotlib.pyplot as plt  # noqa: F401  (importing pyplot turns on Jupyter's figure display)
+import numpy as np
+from matplotlib.figure import Figure
+
+DPI = 72  # stored notebooks stay small
+FROZENLAKE_ARROWS = "←↓→↑"  # FrozenLake's actions 0..3: left, down, right, up
+CLIFFWALKING_ARROWS = "↑→↓←"  # CliffWalking's actions 0..3: up, right, down, left
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """Moving average over the last ``window`` entries of each row: ``(..., n) -> (..., n - window + 1)``."""
+    values = np.asarray(values, dtype=float)
+    if not 1 <= window <= values.shape[-1]:
+        raise ValueError(f"window must be between 1 and the curve length {values.shape[-1]}, got {window}")
+    cumulative = np.cumsum(np.insert(values, 0, 0.0, axis=-1), axis=-1)
+    return (cumulative[..., window:] - cumulative[..., :-window]) / window
+
+
+def _draw_curves(ax, curves: Mapping[str, np.ndarray], window: int) -> None:
+    for label, runs in curves.items():
+        runs = np.atleast_2d(runs)
+        smoothed = smooth(runs, window)
+        x = np.arange(window, runs.shape[1] + 1)
+        line, = ax.plot(x, smoothed.mean(axis=0), label=f"{label} (mean of {len(runs)})" if len(runs) > 1 else label)
+        if len(runs) > 1:
+            ax.fill_between(x, smoothed.min(axis=0), smoothed.max(axis=0), color=line.get_color(), alpha=0.2)
+
+
+def plot_learning_curves(curves: Mapping[str, np.ndarray], window: int = 100, *, xlabel: str = "episode",
+                         ylabel: str = "return", title: str | None = None, size=(6.4, 3.6)) -> Figure:
+    """One line per entry of ``curves`` (label -> ``(n_seeds, n_episodes)``).
+
+    Each line is the mean over seeds of the ``window``-episode moving average;
+    the band is the min-max across seeds, so a lucky seed cannot hide.
+    """
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+    ax = fig.add_subplot()
+    _draw_curves(ax, curves, window)
+    ax.set(xlabel=xlabel, ylabel=f"{ylabel} ({window}-episode average)", title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def plot_ablation_grid(results: Mapping[tuple, Mapping[str, np.ndarray]], rows: Sequence, cols: Sequence,
+                       *, row_name: str, col_name: str, window: int = 100, ylabel: str = "return") -> Figure:
+    """A grid of learning-curve panels: panel ``(row, col)`` draws ``results[(row, col)]``.
+
+    Axes are shared, so panels compare at a glance.
+    """
+    fig = Figure(figsize=(2.6 * len(cols), 2.0 * len(rows)), dpi=DPI, layout="constrained")
+    axes = fig.subplots(len(rows), len(cols), sharex=True, sharey=True, squeeze=False)
+    for i, row in enumerate(rows):
+        for j, col in enumerate(cols):
+            ax = axes[i, j]
+            _draw_curves(ax, results[(row, col)], window)
+            ax.set_title(f"{row_name}={row}, {col_name}={col}", fontsize="small")
+            ax.grid(alpha=0.3)
+    fig.supxlabel("episode")
+    fig.supylabel(f"{ylabel} ({window}-episode average)")
+    return fig
+
+
+def plot_q_table(q_table: np.ndarray, tiles: np.ndarray, arrows: str = FROZENLAKE_ARROWS,
+                 terminal: str = "HG", title: str | None = None) -> Figure:
+    """Heatmap of max_a Q(s, a) on the grid, with the greedy action as an arrow.
+
+    ``tiles``: ``(rows, cols)`` array of one-letter tile names (FrozenLake's
+    ``desc``); tiles whose letter is in ``terminal`` get no arrow.
+    ``q_table``: ``(rows * cols, n_actions)``, states numbered row by row.
+    """
+    tiles = np.asarray(tiles).astype(str)
+    n_rows, n_cols = tiles.shape
+    if q_table.shape[0] != n_rows * n_cols:
+        raise ValueError(f"q_table has {q_table.shape[0]} states but the grid has {n_rows}x{n_cols} tiles")
+    values = q_table.max(axis=1).reshape(n_rows, n_cols)
+    fig = Figure(figsize=(0.55 * n_cols + 1.2, 0.55 * n_rows + 0.6), dpi=DPI, layout="constrained")
+    ax = fig.add_subplot()
+    image = ax.imshow(values, cmap="viridis")
+    fig.colorbar(image, ax=ax, label="max Q(s, a)", shrink=0.8)
+    greedy = q_table.argmax(axis=1).reshape(n_rows, n_cols)
+    for r in range(n_rows):
+        for c in range(n_cols):
+            text = tiles[r, c] if tiles[r, c] in terminal else arrows[greedy[r, c]]
+            ax.text(c, r, text, ha="center", va="center", color="white" if values[r, c] < values.max() / 2 else "black")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title)
+    return fig

@@ -1,0 +1,42 @@
+"""Command line of :mod:`rl_course.pretrained`: list, evaluate, train."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from rl_course import pretrained
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m rl_course.pretrained", description="Shipped weights.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    commands.add_parser("list", help="the entries, with how each was trained")
+    evaluate = commands.add_parser("evaluate", help="evaluate an entry on seeded episodes")
+    evaluate.add_argument("name")
+    evaluate.add_argument("--episodes", type=int, default=10)
+    evaluate.add_argument("--seed", type=int, default=pretrained.DEFAULT_EVALUATION_SEED,
+                          help="episode i is reset with seed S + i (default %(default)s)")
+    train = commands.add_parser("train", help="rerun an entry's full-budget training and rewrite its files")
+    train.add_argument("name")
+    args = parser.parse_args(argv)
+
+    try:
+        if args.command == "list":
+            for name, entry in pretrained.registry().items():
+                print(f"{name:24} {entry['env_id']:16} {entry['wall_time_s']:>8} s  {entry['command']}")
+        elif args.command == "evaluate":
+            if args.episodes < 1:
+                parser.error("--episodes must be at least 1")
+            result = pretrained.evaluate_pretrained(args.name, args.episodes, args.seed)
+            print(result.table())
+            print(json.dumps({"name": args.name, **result.summary()}))
+        else:
+            entry = pretrained.train(args.name)
+            print(f"trained {args.name} in {entry['wall_time_s']} s on {entry['hardware']}")
+    except (KeyError, FileNotFoundError) as error:
+        parser.exit(2, f"error: {error.args[0]}\n")
+
+
+if __name__ == "__main__":
+    main()

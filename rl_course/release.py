@@ -1,0 +1,128 @@
+"""The student edition: the instructor's notebooks with the solutions taken out.
+
+    python -m rl_course.release --out workbook
+
+In every code cell, each region between ``### BEGIN SOLUTION`` and
+``### END SOLUTION`` becomes ``# TODO: <hint>`` and ``raise NotImplementedError``
+(the hint is the region's first line when that line is a ``# TODO:`` comment),
+and each region between ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS``
+is removed. Outputs are cleared from the first TODO cell on, since they show
+what the solutions produce; the outputs before it (setup, environment tours)
+are kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import re
+from pathlib import Path
+
+import nbformat
+
+MARKERS = {"SOLUTION": ("### BEGIN SOLUTION", "### END SOLUTION"),
+           "HIDDEN TESTS": ("### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS")}
+TODO_STUB = "raise NotImplementedError"
+DEFAULT_SOURCE = Path(__file__).resolve().parent.parent / "notebooks"
+
+
+class ReleaseError(ValueError):
+    """A notebook whose markers cannot be released; the message names notebook and cell."""
+
+
+def regions(source: str, kind: str, where: str) -> list[tuple[int, int]]:
+    """``(begin_line, end_line)`` index pairs of the ``kind`` regions of ``source``.
+
+    Raises :class:`ReleaseError` for a BEGIN without END, an END without BEGIN,
+    or nested regions.
+    """
+    begin, end = MARKERS[kind]
+    found, opened = [], None
+    for number, line in enumerate(source.splitlines()):
+        marker = line.strip()
+        if marker == begin:
+            if opened is not None:
+                raise ReleaseError(f"{where}: line {number + 1} opens '{begin}' inside the region "
+                                   f"opened at line {opened + 1}; close that one with '{end}' first")
+            opened = number
+        elif marker == end:
+            if opened is None:
+                raise ReleaseError(f"{where}: line {number + 1} has '{end}' with no '{begin}' before it")
+            found.append((opened, number))
+            opened = None
+    if opened is not None:
+        raise ReleaseError(f"{where}: '{begin}' at line {opened + 1} has no matching '{end}'")
+    return found
+
+
+def student_source(source: str, where: str) -> str:
+    """``source`` with solutions replaced by TODO stubs and hidden tests removed."""
+    lines = source.splitlines()
+    replacement: dict[int, list[str]] = {}
+    skipped: set[int] = set()
+    for first, last in regions(source, "SOLUTION", where):
+        indent = re.match(r"\s*", lines[first]).group()
+        body = lines[first + 1:last]
+        hint = body[0].strip() if body and body[0].strip().startswith("# TODO") else "# TODO: your code here"
+        replacement[first] = [indent + hint, indent + TODO_STUB]
+        skipped.update(range(first + 1, last + 1))
+    for first, last in regions(source, "HIDDEN TESTS", where):
+        replacement[first] = []
+        skipped.update(range(first + 1, last + 1))
+    out = []
+    for number, line in enumerate(lines):
+        if number in replacement:
+            out.extend(replacement[number])
+        elif number not in skipped:
+            out.append(line)
+    return "\n".join(out)
+
+
+def is_todo_cell(cell) -> bool:
+    return cell.cell_type == "code" and MARKERS["SOLUTION"][0] in cell.source
+
+
+def student_notebook(notebook, name: str):
+    """The student edition of one instructor notebook (a new object; the input is untouched)."""
+    edition = copy.deepcopy(notebook)
+    edition.metadata.pop("widgets", None)  # widget state belongs to the cleared outputs
+    past_first_todo = False
+    for index, cell in enumerate(edition.cells):
+        if cell.cell_type != "code":
+            continue
+        past_first_todo = past_first_todo or is_todo_cell(cell)
+        cell.source = student_source(cell.source, f"{name}, cell {index}")
+        if past_first_todo:
+            cell.outputs = []
+            cell.execution_count = None
+    return edition
+
+
+def release(source: Path, out: Path) -> list[Path]:
+    """Write the student edition of every notebook in ``source`` to ``out``; return the paths written."""
+    notebooks = sorted(Path(source).glob("*.ipynb"))
+    if not notebooks:
+        raise ReleaseError(f"no notebooks in {source}; pass --source with the folder of the instructor notebooks")
+    editions = [(path.name, student_notebook(nbformat.read(path, as_version=4), path.name)) for path in notebooks]
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, edition in editions:  # all notebooks are checked before any is written
+        nbformat.write(edition, out / name)
+        written.append(out / name)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m rl_course.release", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True, help="folder for the student notebooks")
+    parser.add_argument("--source", type=Path, default=DEFAULT_SOURCE, help="folder of the instructor notebooks")
+    args = parser.parse_args(argv)
+    try:
+        for path in release(args.source, args.out):
+            print(f"wrote {path}")
+    except ReleaseError as error:
+        parser.exit(2, f"release failed: {error}\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,273 @@
+"""Each notebook-01 check passes the right solution and names each typical mistake."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from rl_course import check, tabular
+
+
+def caught(check_function, solution, *phrases):
+    with pytest.raises(AssertionError) as error:
+        check_function(solution)
+    for phrase in phrases:
+        assert phrase in str(error.value), f"expected {phrase!r} in: {error.value}"
+
+
+# ----------------------------------------------------------------- epsilon-greedy
+def test_epsilon_greedy_accepts_the_solution(capsys):
+    check.epsilon_greedy(tabular.epsilon_greedy)
+    assert capsys.readouterr().out.startswith("✔ epsilon_greedy")
+
+
+def test_epsilon_greedy_accepts_another_correct_solution():
+    def by_choice(q_values, epsilon, rng):
+        if rng.uniform() < epsilon:
+            return int(rng.choice(len(q_values)))
+        return int(rng.choice(np.where(np.isclose(q_values, np.max(q_values)))[0]))
+    check.epsilon_greedy(by_choice)
+
+
+def argmax_ties(q_values, epsilon, rng):
+    return int(rng.integers(len(q_values))) if rng.random() < epsilon else int(np.argmax(q_values))
+
+
+def reversed_epsilon(q_values, epsilon, rng):
+    return tabular.epsilon_greedy(q_values, 1 - epsilon, rng)
+
+
+def explores_only_non_greedy(q_values, epsilon, rng):
+    best = int(rng.choice(np.flatnonzero(q_values == q_values.max())))
+    if rng.random() < epsilon:
+        return int(rng.choice([a for a in range(len(q_values)) if a != best]))
+    return best
+
+
+def global_random(q_values, epsilon, rng):
+    return tabular.epsilon_greedy(q_values, epsilon, np.random.default_rng(np.random.randint(1 << 30)))
+
+
+def returns_float(q_values, epsilon, rng):
+    return float(tabular.epsilon_greedy(q_values, epsilon, rng))
+
+
+def never_explores(q_values, epsilon, rng):
+    return tabular.epsilon_greedy(q_values, 0.0, rng)
+
+
+def minimises(q_values, epsilon, rng):
+    return tabular.epsilon_greedy(-q_values, epsilon, rng)
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (argmax_ties, "ties are always broken"),
+    (reversed_epsilon, "comparison with epsilon is reversed"),
+    (explores_only_non_greedy, "from *all* actions"),
+    (global_random, "from the rng argument"),
+    (returns_float, "as an int"),
+    (never_explores, "probability 0.8 + 0.2/4"),
+    (minimises, "always pick the greedy action"),
+])
+def test_epsilon_greedy_names_the_mistake(mistake, phrase):
+    caught(check.epsilon_greedy, mistake, phrase)
+
+
+def test_a_crash_names_the_function_and_inputs():
+    def crashes(q_values, epsilon, rng):
+        return q_values[10]
+    caught(check.epsilon_greedy, crashes, "crashes(array(shape=(4,)), 0.0", "IndexError")
+
+
+def test_unimplemented_todo_is_reported_as_such():
+    def todo(q_values, epsilon, rng):
+        raise NotImplementedError
+    with pytest.raises(NotImplementedError):
+        check.epsilon_greedy(todo)
+
+
+# ----------------------------------------------------------------- Q-learning update
+def bootstraps_terminal(q, s, a, r, s2, terminated, alpha, gamma):
+    return tabular.q_learning_update(q, s, a, r, s2, False, alpha, gamma)
+
+
+def next_same_action(q, s, a, r, s2, terminated, alpha, gamma):
+    target = r + (0 if terminated else gamma * q[s2, a])
+    error = target - q[s, a]
+    q[s, a] += alpha * error
+    return error
+
+
+def no_learning_rate(q, s, a, r, s2, terminated, alpha, gamma):
+    error = r + (0 if terminated else gamma * q[s2].max()) - q[s, a]
+    q[s, a] += error
+    return error
+
+
+def wrong_sign(q, s, a, r, s2, terminated, alpha, gamma):
+    error = q[s, a] - (r + (0 if terminated else gamma * q[s2].max()))
+    q[s, a] += alpha * error
+    return error
+
+
+def no_discount(q, s, a, r, s2, terminated, alpha, gamma):
+    return tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, 1.0)
+
+
+def uses_min(q, s, a, r, s2, terminated, alpha, gamma):
+    error = r + (0 if terminated else gamma * q[s2].min()) - q[s, a]
+    q[s, a] += alpha * error
+    return error
+
+
+def copies_table(q, s, a, r, s2, terminated, alpha, gamma):
+    q = q.copy()
+    return tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+
+
+def returns_nothing(q, s, a, r, s2, terminated, alpha, gamma):
+    tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+
+
+def returns_scaled_error(q, s, a, r, s2, terminated, alpha, gamma):
+    return alpha * tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+
+
+def updates_whole_row(q, s, a, r, s2, terminated, alpha, gamma):
+    error = r + (0 if terminated else gamma * q[s2].max()) - q[s, a]
+    q[s] += alpha * error
+    return error
+
+
+def test_q_learning_update_accepts_the_solution(capsys):
+    check.q_learning_update(tabular.q_learning_update)
+    assert "✔ q_learning_update" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (bootstraps_terminal, "bootstraps from a terminal state"),
+    (next_same_action, "uses Q(s', a)"),
+    (no_learning_rate, "forgets the learning rate"),
+    (wrong_sign, "wrong sign"),
+    (no_discount, "drops the discount"),
+    (uses_min, "uses min"),
+    (copies_table, "update it in place"),
+    (returns_nothing, "return the TD error"),
+    (returns_scaled_error, "returns alpha * TD error"),
+    (updates_whole_row, "other than Q(state, action)"),
+])
+def test_q_learning_update_names_the_mistake(mistake, phrase):
+    caught(check.q_learning_update, mistake, phrase)
+
+
+# ----------------------------------------------------------------- SARSA update
+def sarsa_with_max(q, s, a, r, s2, a2, terminated, alpha, gamma):
+    return tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+
+
+def sarsa_bootstraps_terminal(q, s, a, r, s2, a2, terminated, alpha, gamma):
+    return tabular.sarsa_update(q, s, a, r, s2, a2, False, alpha, gamma)
+
+
+def sarsa_same_action(q, s, a, r, s2, a2, terminated, alpha, gamma):
+    return tabular.sarsa_update(q, s, a, r, s2, a, terminated, alpha, gamma)
+
+
+def test_sarsa_update_accepts_the_solution(capsys):
+    check.sarsa_update(tabular.sarsa_update)
+    assert "✔ sarsa_update" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (sarsa_with_max, "Q-learning's target"),
+    (sarsa_bootstraps_terminal, "bootstraps from a terminal state"),
+    (sarsa_same_action, "instead of Q(s', next_action)"),
+])
+def test_sarsa_update_names_the_mistake(mistake, phrase):
+    caught(check.sarsa_update, mistake, phrase)
+
+
+# ----------------------------------------------------------------- epsilon schedule
+def never_clamped(episode, n_episodes, start, end, decay_fraction):
+    return start + episode / (decay_fraction * n_episodes) * (end - start)
+
+
+def decays_over_everything(episode, n_episodes, start, end, decay_fraction):
+    return start + episode / n_episodes * (end - start)
+
+
+def backwards(episode, n_episodes, start, end, decay_fraction):
+    return tabular.linear_epsilon(episode, n_episodes, end, start, decay_fraction)
+
+
+def test_linear_epsilon_accepts_the_solution(capsys):
+    check.linear_epsilon(tabular.linear_epsilon)
+    assert "✔ linear_epsilon" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (never_clamped, "keeps falling"),
+    (decays_over_everything, "decays over all n_episodes"),
+    (backwards, "runs from end to start"),
+])
+def test_linear_epsilon_names_the_mistake(mistake, phrase):
+    caught(check.linear_epsilon, mistake, phrase)
+
+
+# ----------------------------------------------------------------- training loop
+def loop(env, n_episodes, alpha, gamma, epsilon_at, seed, *, advance=True, done_is_terminal=False,
+         use_schedule=True, seeded=True, accumulate=True):
+    """The training loop with switches for the classic mistakes."""
+    rng = np.random.default_rng(seed if seeded else None)
+    q_table = np.zeros((env.observation_space.n, env.action_space.n))
+    returns = np.zeros(n_episodes)
+    for episode in range(n_episodes):
+        state, _ = env.reset(seed=seed + episode)
+        epsilon = epsilon_at(episode) if use_schedule else 0.1
+        done = False
+        while not done:
+            action = tabular.epsilon_greedy(q_table[state], epsilon, rng)
+            next_state, reward, terminated, truncated, _ = env.step(action)
+            end = terminated or truncated if done_is_terminal else terminated
+            tabular.q_learning_update(q_table, state, action, reward, next_state, end, alpha, gamma)
+            returns[episode] = returns[episode] + reward if accumulate else reward
+            if advance:
+                state = next_state
+            done = terminated or truncated
+    return q_table, returns
+
+
+def test_train_q_learning_accepts_the_solution(capsys):
+    check.train_q_learning(tabular.train_q_learning)
+    assert "✔ train_q_learning" in capsys.readouterr().out
+    check.train_q_learning(loop)
+
+
+@pytest.mark.parametrize("switch, phrase", [
+    (dict(advance=False), "state = next_state"),
+    (dict(done_is_terminal=True), "treats the time limit as terminal"),
+    (dict(use_schedule=False), "call epsilon_at(episode)"),
+    (dict(seeded=False), "two runs with the same seed differ"),
+    (dict(accumulate=False), "every return is 5"),
+])
+def test_train_q_learning_names_the_mistake(switch, phrase):
+    caught(check.train_q_learning, lambda *args: loop(*args, **switch), phrase)
+
+
+def test_train_q_learning_wants_a_pair():
+    caught(check.train_q_learning, lambda *args: loop(*args)[0], "return the pair (q_table, returns)")
+
+
+def test_value_iteration_solves_frozenlake_4x4_exactly():
+    """Bellman optimality holds at the fixed point, and the known start value of 4x4 slippery."""
+    env = gym.make("FrozenLake-v1", map_name="4x4")
+    q_star = tabular.value_iteration(env, gamma=0.99)
+    for state, actions in env.unwrapped.P.items():
+        for action, outcomes in actions.items():
+            backup = sum(p * (r + (0 if t else 0.99 * q_star[s2].max())) for p, s2, r, t in outcomes)
+            assert q_star[state, action] == pytest.approx(backup, abs=1e-8)
+    assert q_star[0].max() == pytest.approx(0.5420, abs=1e-3)
+
+
+def test_value_iteration_refuses_an_env_without_dynamics():
+    with pytest.raises(ValueError, match="no known dynamics"):
+        tabular.value_iteration(gym.make("CartPole-v1"), gamma=0.99)
