@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 
-class DiscretizeObservation(gym.ObservationWrapper):
+class DiscretizeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Map a continuous ``Box`` observation to one integer state, by binning each dimension.
 
     ``edges[i]`` are the inner bin edges of dimension ``i`` (values below the
@@ -19,7 +19,8 @@ class DiscretizeObservation(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env, edges: Sequence[Sequence[float]]):
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, edges=edges)
+        gym.ObservationWrapper.__init__(self, env)
         space = env.observation_space
         if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
             raise ValueError(f"DiscretizeObservation needs a 1-D Box observation space, got {space}")

@@ -1,20 +1,28 @@
 """Figures for the notebooks: learning curves, ablation grids, Q-tables.
 
-Every function returns a ``matplotlib.figure.Figure`` (made outside pyplot,
-so a notebook shows it once, as the cell's value) and never calls ``show``.
+Every function returns a ``matplotlib.figure.Figure`` and never calls
+``show``: a notebook displays it once, as the cell's value.
 """
 
 from __future__ import annotations
 
 from typing import Mapping, Sequence
 
-import matplotlib.pyplot as plt  # noqa: F401  (importing pyplot turns on Jupyter's figure display)
+import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
 DPI = 72  # stored notebooks stay small
 FROZENLAKE_ARROWS = "←↓→↑"  # FrozenLake's actions 0..3: left, down, right, up
 CLIFFWALKING_ARROWS = "↑→↓←"  # CliffWalking's actions 0..3: up, right, down, left
+
+
+def new_figure(size) -> Figure:
+    """A figure made through pyplot (which sets up Jupyter's display of figures) and
+    closed there at once, so Jupyter shows it only where a cell returns it."""
+    fig = plt.figure(figsize=size, dpi=DPI, layout="constrained")
+    plt.close(fig)
+    return fig
 
 
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
@@ -43,7 +51,7 @@ def plot_learning_curves(curves: Mapping[str, np.ndarray], window: int = 100, *,
     Each line is the mean over seeds of the ``window``-episode moving average;
     the band is the min-max across seeds, so a lucky seed cannot hide.
     """
-    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+    fig = new_figure(size)
     ax = fig.add_subplot()
     _draw_curves(ax, curves, window)
     ax.set(xlabel=xlabel, ylabel=f"{ylabel} ({window}-episode average)", title=title)
@@ -58,7 +66,7 @@ def plot_ablation_grid(results: Mapping[tuple, Mapping[str, np.ndarray]], rows: 
 
     Axes are shared, so panels compare at a glance.
     """
-    fig = Figure(figsize=(2.6 * len(cols), 2.0 * len(rows)), dpi=DPI, layout="constrained")
+    fig = new_figure((2.6 * len(cols), 2.0 * len(rows)))
     axes = fig.subplots(len(rows), len(cols), sharex=True, sharey=True, squeeze=False)
     for i, row in enumerate(rows):
         for j, col in enumerate(cols):
@@ -84,7 +92,7 @@ def plot_q_table(q_table: np.ndarray, tiles: np.ndarray, arrows: str = FROZENLAK
     if q_table.shape[0] != n_rows * n_cols:
         raise ValueError(f"q_table has {q_table.shape[0]} states but the grid has {n_rows}x{n_cols} tiles")
     values = q_table.max(axis=1).reshape(n_rows, n_cols)
-    fig = Figure(figsize=(0.55 * n_cols + 1.2, 0.55 * n_rows + 0.6), dpi=DPI, layout="constrained")
+    fig = new_figure((0.55 * n_cols + 1.2, 0.55 * n_rows + 0.6))
     ax = fig.add_subplot()
     image = ax.imshow(values, cmap="viridis")
     fig.colorbar(image, ax=ax, label="max Q(s, a)", shrink=0.8)

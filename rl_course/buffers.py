@@ -1,0 +1,204 @@
+"""Experience replay: preallocated ring buffers that sample uniformly.
+
+``ReplayBuffer`` keeps vector observations. ``FrameReplayBuffer`` is for pixel
+tasks: it stores each frame once, as uint8, and rebuilds the k-frame stacks of
+observation and next observation when sampling, exactly as the acting agent's
+frame stack built them (an episode's first frame repeated to fill the stack,
+never a frame of another episode).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import psutil
+import torch
+
+
+@dataclass(frozen=True)
+class Batch:
+    """A sampled mini-batch, as torch tensors on the buffer's device.
+
+    observations, next_observations: ``(batch, *observation_shape)``
+    actions: ``(batch, *action_shape)``; rewards, terminated, truncated: ``(batch,)``
+    (``terminated`` and ``truncated`` as float 0/1, ready for ``1 - terminated``).
+    """
+
+    observations: torch.Tensor
+    actions: torch.Tensor
+    rewards: torch.Tensor
+    next_observations: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+
+
+class Resumable:
+    """``state_dict`` / ``load_state_dict`` of a buffer: its arrays and ring position, for checkpoints."""
+
+    def state_dict(self) -> dict:
+        return {name: value for name, value in vars(self).items() if name != "device"}
+
+    def load_state_dict(self, state: dict) -> None:
+        mine = self.state_dict()
+        for name, value in state.items():
+            if name not in mine:
+                raise KeyError(f"unexpected entry {name!r} in a {type(self).__name__} state")
+            if isinstance(value, np.ndarray) and value.shape != mine[name].shape:
+                raise ValueError(f"{name}: this buffer has shape {mine[name].shape}, the state {value.shape}; "
+                                 "build the buffer with the capacity and shapes of the saved one")
+            setattr(self, name, value)
+
+
+def ensure_memory_for(n_bytes: int, what: str) -> None:
+    """Refuse, before allocating, a buffer that would not fit in free memory."""
+    available = psutil.virtual_memory().available
+    if n_bytes > available:
+        raise MemoryError(f"{what} needs {n_bytes / 2**30:.1f} GiB but only {available / 2**30:.1f} GiB "
+                          "of memory is free; lower its capacity")
+
+
+class ReplayBuffer(Resumable):
+    """A ring of the last ``capacity`` transitions with vector observations.
+
+    Arrays are allocated once; dtypes are kept (uint8 stays uint8 until the network).
+    """
+
+    def __init__(self, capacity: int, observation_shape: tuple, action_shape: tuple = (),
+                 observation_dtype=np.float32, action_dtype=np.int64, device: str | torch.device = "cpu"):
+        if capacity < 1:
+            raise ValueError(f"capacity must be at least 1, got {capacity}")
+        self.capacity, self.device = int(capacity), torch.device(device)
+        self.observation_shape, self.action_shape = tuple(observation_shape), tuple(action_shape)
+        observation_bytes = np.dtype(observation_dtype).itemsize * int(np.prod(self.observation_shape))
+        ensure_memory_for(2 * capacity * observation_bytes, f"a ReplayBuffer of {capacity:,} transitions")
+        self.observations = np.zeros((capacity, *self.observation_shape), dtype=observation_dtype)
+        self.next_observations = np.zeros_like(self.observations)
+        self.actions = np.zeros((capacity, *self.action_shape), dtype=action_dtype)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.terminated = np.zeros(capacity, dtype=np.float32)
+        self.truncated = np.zeros(capacity, dtype=np.float32)
+        self.position, self.size = 0, 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, observation, action, reward, next_observation, terminated, truncated) -> None:
+        """Store one transition, overwriting the oldest once the buffer is full."""
+        observation, next_observation = np.asarray(observation), np.asarray(next_observation)
+        if observation.shape != self.observation_shape or next_observation.shape != self.observation_shape:
+            raise ValueError(f"observations must have shape {self.observation_shape}, got "
+                             f"{observation.shape} and {next_observation.shape}")
+        if np.shape(action) != self.action_shape:
+            raise ValueError(f"actions must have shape {self.action_shape}, got {np.shape(action)}")
+        i = self.position
+        self.observations[i], self.next_observations[i] = observation, next_observation
+        self.actions[i], self.rewards[i] = action, reward
+        self.terminated[i], self.truncated[i] = terminated, truncated
+        self.position = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """``batch_size`` transitions drawn uniformly (with replacement)."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty buffer; add transitions first")
+        index = rng.integers(self.size, size=batch_size)
+        return self._batch(self.observations[index], index, self.next_observations[index])
+
+    def _batch(self, observations, index, next_observations) -> Batch:
+        tensor = lambda array: torch.from_numpy(np.ascontiguousarray(array)).to(self.device)
+        return Batch(tensor(observations), tensor(self.actions[index]), tensor(self.rewards[index]),
+                     tensor(next_observations), tensor(self.terminated[index]), tensor(self.truncated[index]))
+
+
+class FrameReplayBuffer(Resumable):
+    """Replay for stacked frames that stores each frame once.
+
+    ``add`` takes the same stacks ``(k, height, width)`` the agent acts on, but
+    keeps only the newest frame of the next observation (and, at an episode's
+    first transition, the reset frame). Sampling rebuilds both stacks from the
+    ring: frame ``t - i`` of the stack is clamped to the episode's first frame,
+    as ``FrameStack`` (and gymnasium's ``FrameStackObservation`` with
+    ``padding_type="reset"``) pads the start of an episode. A transition whose
+    frames have been overwritten by the ring is never sampled.
+
+    Memory: one ``height * width`` uint8 frame plus about 20 bytes per transition,
+    instead of two stacks of ``k`` frames.
+    """
+
+    def __init__(self, capacity: int, frame_shape: tuple = (84, 84), stack_size: int = 4, action_shape: tuple = (),
+                 action_dtype=np.int64, device: str | torch.device = "cpu"):
+        if capacity <= stack_size:
+            raise ValueError(f"capacity must exceed the stack size {stack_size}, got {capacity}")
+        self.capacity, self.stack_size, self.device = int(capacity), int(stack_size), torch.device(device)
+        self.frame_shape, self.action_shape = tuple(frame_shape), tuple(action_shape)
+        ensure_memory_for(capacity * int(np.prod(self.frame_shape)), f"a FrameReplayBuffer of {capacity:,} frames")
+        self.frames = np.zeros((capacity, *self.frame_shape), dtype=np.uint8)
+        self.episode_start = np.zeros(capacity, dtype=np.int64)  # absolute index of the slot's episode's first frame
+        self.has_transition = np.zeros(capacity, dtype=bool)  # False for an episode's first frame
+        self.actions = np.zeros((capacity, *self.action_shape), dtype=action_dtype)
+        self.rewards = np.zeros(capacity, dtype=np.float32)
+        self.terminated = np.zeros(capacity, dtype=bool)
+        self.truncated = np.zeros(capacity, dtype=bool)
+        self.frames_written = 0  # absolute index of the next frame; its slot is frames_written % capacity
+        self.current_episode_start = -1  # -1: no episode open, the next add starts one
+
+    def __len__(self) -> int:
+        """The number of transitions held (reset frames are not transitions)."""
+        return int(self.has_transition.sum())
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.frames, self.episode_start, self.has_transition, self.actions,
+                                      self.rewards, self.terminated, self.truncated))
+
+    def _write(self, frame, transition) -> None:
+        slot = self.frames_written % self.capacity
+        self.frames[slot] = frame
+        self.episode_start[slot] = self.current_episode_start
+        self.has_transition[slot] = transition is not None
+        if transition is not None:
+            self.actions[slot], self.rewards[slot], self.terminated[slot], self.truncated[slot] = transition
+        self.frames_written += 1
+
+    def add(self, observation, action, reward, next_observation, terminated, truncated) -> None:
+        """Store one transition given the stacks ``(k, height, width)`` of observation and next observation."""
+        expected = (self.stack_size, *self.frame_shape)
+        if np.shape(observation) != expected or np.shape(next_observation) != expected:
+            raise ValueError(f"observations must be frame stacks of shape {expected}, got "
+                             f"{np.shape(observation)} and {np.shape(next_observation)}")
+        if np.shape(action) != self.action_shape:
+            raise ValueError(f"actions must have shape {self.action_shape}, got {np.shape(action)}")
+        if self.current_episode_start < 0:  # first transition of an episode: keep the reset frame too
+            self.current_episode_start = self.frames_written
+            self._write(observation[-1], None)
+        self._write(next_observation[-1], (action, reward, terminated, truncated))
+        if terminated or truncated:
+            self.current_episode_start = -1
+
+    def _absolute(self, slots: np.ndarray) -> np.ndarray:
+        """Absolute frame index of each slot (the newest write is ``frames_written - 1``)."""
+        newest = self.frames_written - 1
+        return newest - (newest - slots) % self.capacity
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """``batch_size`` transitions drawn uniformly (with replacement) among those whose frames are all held."""
+        if len(self) == 0:
+            raise ValueError("cannot sample from an empty buffer; add transitions first")
+        filled, oldest = min(self.frames_written, self.capacity), max(self.frames_written - self.capacity, 0)
+        slots = np.empty(batch_size, dtype=np.int64)
+        missing = np.arange(batch_size)
+        while len(missing):  # redraw the few slots that hold no transition or lost their first frames
+            candidates = rng.integers(filled, size=len(missing))
+            absolute = self._absolute(candidates)
+            first_needed = np.maximum(absolute - self.stack_size, self.episode_start[candidates])
+            valid = self.has_transition[candidates] & (first_needed >= oldest)
+            slots[missing[valid]] = candidates[valid]
+            missing = missing[~valid]
+        absolute = self._absolute(slots)
+        # frames t-k .. t of each transition, clamped to its episode's first frame: (batch, k + 1)
+        window = np.maximum(absolute[:, None] + np.arange(-self.stack_size, 1), self.episode_start[slots, None])
+        stacks = torch.from_numpy(self.frames[window % self.capacity]).to(self.device)
+        tensor = lambda array: torch.from_numpy(array).to(self.device)
+        return Batch(stacks[:, :-1], tensor(self.actions[slots]), tensor(self.rewards[slots]), stacks[:, 1:],
+                     tensor(self.terminated[slots].astype(np.float32)), tensor(self.truncated[slots].astype(np.float32)))

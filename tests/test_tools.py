@@ -1,0 +1,131 @@
+"""Environment wrappers, evaluation, plotting, video, atomic writes, shipped weights."""
+
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from rl_course import plotting, pretrained, tabular
+from rl_course.checkpoints import atomic_write
+from rl_course.envs import DiscretizeObservation
+from rl_course.evaluation import evaluate
+from rl_course.video import embed_mp4, encode_mp4, record_episode
+from tests.conftest import ROOT
+
+CARTPOLE_EDGES = [[0.0], [-1.0, 1.0], [-0.1, 0.0, 0.1], [0.0]]
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")  # checking the wrapper is the point
+def test_discretize_passes_gymnasiums_checker_and_bins_correctly():
+    env = DiscretizeObservation(gym.make("CartPole-v1").unwrapped, CARTPOLE_EDGES)
+    check_env(env, skip_render_check=True)
+    assert env.observation_space.n == 2 * 3 * 4 * 2
+    # x=0.5 -> bin 1 of 2, x_dot=-2 -> 0 of 3, theta=0.05 -> 2 of 4, theta_dot=-1 -> 0 of 2
+    assert env.observation(np.array([0.5, -2.0, 0.05, -1.0])) == np.ravel_multi_index((1, 0, 2, 0), (2, 3, 4, 2))
+
+
+@pytest.mark.parametrize("edges, message", [
+    ([[0.0]] * 3, "one list of bin edges per observation dimension"),
+    ([[0.0], [1.0, 0.0], [0.0], [0.0]], "dimension 1 must be a non-empty increasing list"),
+])
+def test_discretize_rejects_bad_edges(edges, message):
+    with pytest.raises(ValueError, match=message):
+        DiscretizeObservation(gym.make("CartPole-v1"), edges)
+
+
+def test_discretize_needs_a_box():
+    with pytest.raises(ValueError, match="1-D Box"):
+        DiscretizeObservation(gym.make("FrozenLake-v1"), [[0.0]])
+
+
+def test_evaluate_is_deterministic_for_fixed_seeds():
+    env = gym.make("FrozenLake-v1", map_name="4x4")
+    policy = tabular.greedy_policy(tabular.value_iteration(env, 0.99))
+    first, second = evaluate(env, policy, range(100)), evaluate(env, policy, range(100))
+    assert np.array_equal(first.returns, second.returns) and first.summary() == second.summary()
+    assert set(np.unique(first.returns)) <= {0.0, 1.0} and (first.lengths >= 1).all()
+    assert "mean" in first.table(max_rows=3) and "97 more episodes" in first.table(max_rows=3)
+
+
+def test_evaluate_needs_seeds():
+    with pytest.raises(ValueError, match="at least one seed"):
+        evaluate(gym.make("FrozenLake-v1"), lambda s: 0, [])
+
+
+def test_smooth_is_a_moving_average():
+    assert np.allclose(plotting.smooth(np.array([[0, 2, 4, 6]]), 2), [[1, 3, 5]])
+    with pytest.raises(ValueError, match="window"):
+        plotting.smooth(np.ones(3), 5)
+
+
+def test_figures_are_returned_not_shown():
+    runs = np.random.default_rng(0).random((3, 50))
+    figures = [plotting.plot_learning_curves({"a": runs, "b": runs[0]}, window=10),
+               plotting.plot_ablation_grid({(r, c): {"x": runs} for r in (1, 2) for c in (3,)}, (1, 2), (3,),
+                                           row_name="r", col_name="c", window=5),
+               plotting.plot_q_table(np.random.default_rng(1).random((16, 4)),
+                                     gym.make("FrozenLake-v1").unwrapped.desc)]
+    assert [len(f.axes) for f in figures] == [1, 2, 2]  # the Q-table has a colour bar
+    import matplotlib.pyplot as plt
+    assert plt.get_fignums() == []  # nothing left open for Jupyter to show twice
+
+
+def test_q_table_plot_checks_its_grid():
+    with pytest.raises(ValueError, match="16 states but the grid has 8x8"):
+        plotting.plot_q_table(np.zeros((16, 4)), gym.make("FrozenLake-v1", map_name="8x8").unwrapped.desc)
+
+
+def test_video_records_a_seeded_episode_to_a_small_mp4():
+    env = gym.make("FrozenLake-v1", render_mode="rgb_array")
+    frames = record_episode(env, lambda s: 1, seed=0)
+    assert frames[0].shape == (256, 256, 3) and len(frames) >= 2
+    video = encode_mp4(frames, fps=4)
+    assert video[4:8] == b"ftyp" and len(video) < 100_000
+    assert "data:video/mp4;base64," in embed_mp4(video).data
+
+
+def test_video_needs_rgb_frames():
+    with pytest.raises(ValueError, match="render_mode='rgb_array'"):
+        record_episode(gym.make("FrozenLake-v1"), lambda s: 0, seed=0)
+
+
+def test_atomic_write_leaves_the_old_file_when_writing_fails(tmp_path):
+    target = tmp_path / "weights.npz"
+    target.write_text("old")
+
+    def crash(path):
+        path.write_text("half")
+        raise OSError("disk full")
+    with pytest.raises(OSError):
+        atomic_write(target, crash)
+    assert target.read_text() == "old" and list(tmp_path.iterdir()) == [target]
+    atomic_write(target, lambda path: path.write_text("new"))
+    assert target.read_text() == "new"
+
+
+def test_every_registry_entry_loads_and_says_how_it_was_made():
+    for name, entry in pretrained.registry().items():
+        shipped = pretrained.load(name)
+        assert shipped.curves.shape == (len(entry["seeds"]), entry["episodes"])
+        assert entry["command"] == f"python -m rl_course.pretrained train {name}"
+        assert entry["wall_time_s"] > 0 and entry["hardware"]
+
+
+def test_evaluate_command_prints_a_table_and_a_json_last_line():
+    done = subprocess.run([sys.executable, "-m", "rl_course.pretrained", "evaluate", "frozenlake-4x4-q",
+                           "--episodes", "20", "--seed", "5"], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert set(result) == {"name", "episodes", "mean", "std", "min", "max"} and result["episodes"] == 20
+    direct = pretrained.evaluate_pretrained("frozenlake-4x4-q", 20, seed=5)
+    assert result["mean"] == round(direct.mean, 4)
+
+
+def test_unknown_entry_is_a_clear_error():
+    done = subprocess.run([sys.executable, "-m", "rl_course.pretrained", "evaluate", "pong"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 2 and "no pretrained entry 'pong'; known:" in done.stderr
