@@ -2,8 +2,10 @@
 
 import os
 
-# pygame (used by gymnasium's renderers) opens an audio device on import; there is none headless.
+# pygame draws gymnasium's rgb_array frames; headless, it must not look for a sound card or a screen.
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 from rl_course import checks as check  # noqa: E402
 from rl_course.budget import Budget, budget  # noqa: E402

@@ -37,3 +37,63 @@ class DiscretizeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorA
     def observation(self, observation: np.ndarray) -> int:
         indices = [int(np.searchsorted(e, x, side="right")) for e, x in zip(self.edges, observation)]
         return int(np.ravel_multi_index(indices, self.bins_per_dimension))
+
+
+def make_atari(env_id: str = "ALE/Pong-v5", stack_size: int | None = None, **make_kwargs) -> gym.Env:
+    """An Atari game preprocessed as in the DQN handout (Mnih et al. 2015; Machado et al. 2018).
+
+    84x84 grayscale uint8 frames, an action repeated for 4 frames (max-pooled
+    over the last two, against flicker), up to 30 no-op actions after reset
+    (varied starts). The emulator's own frame skip is turned off, since the
+    wrapper does it. With ``stack_size`` the observations are gymnasium's
+    frame stacks ``(k, 84, 84)``; without, single frames for ``FrameStack``.
+    Scaling to [0, 1] happens inside the network, so buffers stay uint8.
+    """
+    import ale_py  # registers the ALE/ environments with gymnasium
+
+    gym.register_envs(ale_py)
+    env = gym.make(env_id, frameskip=1, **make_kwargs)
+    env = gym.wrappers.AtariPreprocessing(env, noop_max=30, frame_skip=4, screen_size=84, grayscale_obs=True)
+    return gym.wrappers.FrameStackObservation(env, stack_size) if stack_size else env
+
+
+class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """CarRacing's 96x96 RGB frames -> 84x84 grayscale uint8, without the dashboard; optional action repeat.
+
+    The bottom 12 rows are the dashboard (speed, ABS, steering, gyroscope):
+    they are cropped, so the network sees the track only. With
+    ``action_repeat`` > 1 each action is applied that many times and the
+    rewards are summed, which shortens the credit-assignment horizon.
+    """
+
+    DASHBOARD_ROWS = 12
+
+    def __init__(self, env: gym.Env, action_repeat: int = 1):
+        gym.utils.RecordConstructorArgs.__init__(self, action_repeat=action_repeat)
+        gym.Wrapper.__init__(self, env)
+        if env.observation_space.shape != (96, 96, 3):
+            raise ValueError(f"CarRacingPreprocessing expects CarRacing's (96, 96, 3) frames, "
+                             f"got {env.observation_space.shape}")
+        if action_repeat < 1:
+            raise ValueError(f"action_repeat must be at least 1, got {action_repeat}")
+        self.action_repeat = action_repeat
+        self.observation_space = gym.spaces.Box(0, 255, (84, 84), dtype=np.uint8)
+
+    def frame(self, rgb: np.ndarray) -> np.ndarray:
+        import cv2
+
+        gray = cv2.cvtColor(rgb[: -self.DASHBOARD_ROWS], cv2.COLOR_RGB2GRAY)
+        return cv2.resize(gray, (84, 84), interpolation=cv2.INTER_AREA)
+
+    def reset(self, **kwargs):
+        observation, info = self.env.reset(**kwargs)
+        return self.frame(observation), info
+
+    def step(self, action):
+        total = 0.0
+        for _ in range(self.action_repeat):
+            observation, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+        return self.frame(observation), total, terminated, truncated, info

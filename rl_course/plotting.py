@@ -92,15 +92,20 @@ def plot_q_table(q_table: np.ndarray, tiles: np.ndarray, arrows: str = FROZENLAK
     if q_table.shape[0] != n_rows * n_cols:
         raise ValueError(f"q_table has {q_table.shape[0]} states but the grid has {n_rows}x{n_cols} tiles")
     values = q_table.max(axis=1).reshape(n_rows, n_cols)
+    is_terminal = np.isin(tiles, list(terminal))
     fig = new_figure((0.55 * n_cols + 1.2, 0.55 * n_rows + 0.6))
     ax = fig.add_subplot()
-    image = ax.imshow(values, cmap="viridis")
+    # terminal tiles have no value to learn: grey, so they do not stretch the colour scale
+    image = ax.imshow(np.ma.masked_array(values, is_terminal), cmap=plt.colormaps["viridis"].with_extremes(bad="lightgrey"))
     fig.colorbar(image, ax=ax, label="max Q(s, a)", shrink=0.8)
     greedy = q_table.argmax(axis=1).reshape(n_rows, n_cols)
     for r in range(n_rows):
         for c in range(n_cols):
-            text = tiles[r, c] if tiles[r, c] in terminal else arrows[greedy[r, c]]
-            ax.text(c, r, text, ha="center", va="center", color="white" if values[r, c] < values.max() / 2 else "black")
+            if is_terminal[r, c]:
+                ax.text(c, r, tiles[r, c], ha="center", va="center", color="black")
+            else:
+                bright = image.norm(values[r, c]) > 0.5
+                ax.text(c, r, arrows[greedy[r, c]], ha="center", va="center", color="black" if bright else "white")
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(title)

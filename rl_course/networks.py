@@ -1,0 +1,138 @@
+"""Networks: MLP, the Nature DQN CNN, and actors and critics for vectors and pixels.
+
+Frames enter as uint8 ``(batch, k, 84, 84)`` and are scaled to [0, 1] inside
+the network, so replay buffers keep them as uint8 (4x less memory than float32).
+Every ``forward`` checks its input shape and says what it expected.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+
+def mlp(sizes: Sequence[int], activation=nn.ReLU, output_activation=None) -> nn.Sequential:
+    """Linear layers ``sizes[0] -> sizes[1] -> ... -> sizes[-1]`` with ``activation`` between them."""
+    if len(sizes) < 2:
+        raise ValueError(f"an MLP needs at least input and output sizes, got {list(sizes)}")
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(nn.Linear(n_in, n_out))
+        last = i == len(sizes) - 2
+        if not last:
+            layers.append(activation())
+        elif output_activation is not None:
+            layers.append(output_activation())
+    return nn.Sequential(*layers)
+
+
+def check_input(x: torch.Tensor, shape: tuple, who: str) -> None:
+    """Raise a ValueError unless ``x`` is ``(batch, *shape)``."""
+    if x.dim() != len(shape) + 1 or tuple(x.shape[1:]) != tuple(shape):
+        raise ValueError(f"{who} expects input of shape (batch, {', '.join(map(str, shape))}), got "
+                         f"{tuple(x.shape)}; add the batch dimension with x.unsqueeze(0) for a single input")
+
+
+def frames_to_unit_range(frames: torch.Tensor) -> torch.Tensor:
+    """uint8 frames 0..255 -> float32 in [0, 1]; float frames must already be in [0, 1]."""
+    if frames.dtype == torch.uint8:
+        return frames.float() / 255.0
+    if frames.is_floating_point() and frames.numel() and frames.max() > 1.0:
+        raise ValueError("float frames must be scaled to [0, 1]; pass the uint8 frames and the network scales them")
+    return frames.float()
+
+
+class NatureCNN(nn.Module):
+    """The convolutional torso and head of Mnih et al. (2015).
+
+    ``(batch, k, 84, 84)`` -> conv 32 8x8 stride 4 -> conv 64 4x4 stride 2 ->
+    conv 64 3x3 stride 1 -> flatten 64*7*7 = 3136 -> 512 -> ``(batch, n_outputs)``, ReLU between.
+    """
+
+    def __init__(self, n_outputs: int, stack_size: int = 4):
+        super().__init__()
+        self.input_shape = (stack_size, 84, 84)
+        self.features = nn.Sequential(
+            nn.Conv2d(stack_size, 32, kernel_size=8, stride=4), nn.ReLU(),
+            nn.Conv2d(32, 64, kernel_size=4, stride=2), nn.ReLU(),
+            nn.Conv2d(64, 64, kernel_size=3, stride=1), nn.ReLU(),
+            nn.Flatten())
+        self.head = mlp([3136, 512, n_outputs])
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        check_input(frames, self.input_shape, type(self).__name__)
+        return self.head(self.features(frames_to_unit_range(frames)))
+
+
+class Actor(nn.Module):
+    """Deterministic policy mu(s): ``(batch, obs_dim)`` -> actions ``(batch, action_dim)`` within [low, high].
+
+    A tanh output squashed to [-1, 1], then mapped affinely onto the action box,
+    so e.g. CarRacing's gas and brake land in [0, 1] and steering in [-1, 1].
+    """
+
+    def __init__(self, obs_dim: int, action_low: np.ndarray, action_high: np.ndarray, hidden=(400, 300)):
+        super().__init__()
+        low, high = (torch.as_tensor(np.asarray(b, dtype=np.float32)) for b in (action_low, action_high))
+        self.register_buffer("action_scale", (high - low) / 2)
+        self.register_buffer("action_centre", (high + low) / 2)
+        self.input_shape = (obs_dim,)
+        self.body = mlp([obs_dim, *hidden, len(low)], output_activation=nn.Tanh)
+
+    def encode(self, observations: torch.Tensor) -> torch.Tensor:
+        check_input(observations, self.input_shape, type(self).__name__)
+        return observations.float()
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return self.action_centre + self.action_scale * self.body(self.encode(observations))
+
+
+class Critic(nn.Module):
+    """Action value Q(s, a): ``(batch, obs_dim)``, ``(batch, action_dim)`` -> ``(batch,)``."""
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden=(400, 300)):
+        super().__init__()
+        self.input_shape, self.action_dim = (obs_dim,), action_dim
+        self.body = mlp([obs_dim + action_dim, *hidden, 1])
+
+    def encode(self, observations: torch.Tensor) -> torch.Tensor:
+        check_input(observations, self.input_shape, type(self).__name__)
+        return observations.float()
+
+    def forward(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        check_input(actions, (self.action_dim,), f"{type(self).__name__} (actions)")
+        return self.body(torch.cat([self.encode(observations), actions.float()], dim=1)).squeeze(1)
+
+
+def pixel_encoder(stack_size: int) -> nn.Sequential:
+    """The Nature CNN's convolutions: ``(batch, k, 84, 84)`` in [0, 1] -> ``(batch, 3136)``."""
+    return NatureCNN(1, stack_size).features
+
+
+class PixelActor(Actor):
+    """``Actor`` on frames: ``(batch, k, 84, 84)`` uint8 -> actions ``(batch, action_dim)``."""
+
+    def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(512,)):
+        super().__init__(3136, action_low, action_high, hidden)
+        self.input_shape = (stack_size, 84, 84)
+        self.encoder = pixel_encoder(stack_size)
+
+    def encode(self, frames: torch.Tensor) -> torch.Tensor:
+        check_input(frames, self.input_shape, type(self).__name__)
+        return self.encoder(frames_to_unit_range(frames))
+
+
+class PixelCritic(Critic):
+    """``Critic`` on frames: ``(batch, k, 84, 84)`` uint8 and ``(batch, action_dim)`` -> ``(batch,)``."""
+
+    def __init__(self, action_dim: int, stack_size: int = 4, hidden=(512,)):
+        super().__init__(3136, action_dim, hidden)
+        self.input_shape = (stack_size, 84, 84)
+        self.encoder = pixel_encoder(stack_size)
+
+    def encode(self, frames: torch.Tensor) -> torch.Tensor:
+        check_input(frames, self.input_shape, type(self).__name__)
+        return self.encoder(frames_to_unit_range(frames))

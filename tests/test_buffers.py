@@ -1,0 +1,150 @@
+"""Replay buffers and frame stacks: what is sampled is what the agent saw."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from rl_course.buffers import FrameReplayBuffer, ReplayBuffer
+from rl_course.envs import CarRacingPreprocessing, make_atari
+from rl_course.frames import FrameStack
+
+
+# ----------------------------------------------------------------- vector buffer
+def test_replay_buffer_wraps_around_and_keeps_dtypes():
+    buffer = ReplayBuffer(5, (2,), observation_dtype=np.uint8)
+    for t in range(8):
+        buffer.add(np.full(2, t), t, float(t), np.full(2, t + 1), t == 7, t == 3)
+    assert len(buffer) == 5
+    batch = buffer.sample(64, np.random.default_rng(0))
+    assert batch.observations.dtype == torch.uint8 and batch.actions.dtype == torch.int64
+    actions = set(batch.actions.tolist())
+    assert actions == {3, 4, 5, 6, 7}  # the three oldest were overwritten
+    for obs, action, reward, next_obs, terminated, truncated in zip(*vars(batch).values()):
+        assert obs.tolist() == [action] * 2 and next_obs.tolist() == [action + 1] * 2 and reward == action
+        assert terminated == (action == 7) and truncated == (action == 3)
+
+
+def test_replay_buffer_refuses_wrong_shapes_and_empty_sampling():
+    buffer = ReplayBuffer(4, (3,), action_shape=(2,), action_dtype=np.float32)
+    with pytest.raises(ValueError, match=r"observations must have shape \(3,\)"):
+        buffer.add(np.zeros(4), np.zeros(2), 0.0, np.zeros(4), False, False)
+    with pytest.raises(ValueError, match=r"actions must have shape \(2,\)"):
+        buffer.add(np.zeros(3), 0, 0.0, np.zeros(3), False, False)
+    with pytest.raises(ValueError, match="empty buffer"):
+        buffer.sample(1, np.random.default_rng(0))
+
+
+def test_a_buffer_larger_than_memory_is_refused_before_allocation():
+    with pytest.raises(MemoryError, match="lower its capacity"):
+        ReplayBuffer(10**9, (84, 84, 4), observation_dtype=np.float32)
+    with pytest.raises(MemoryError, match="FrameReplayBuffer"):
+        FrameReplayBuffer(10**8, (840, 840))
+
+
+def test_replay_buffer_state_round_trips():
+    buffer = ReplayBuffer(4, (1,))
+    for t in range(6):
+        buffer.add([t], t, 1.0, [t + 1], False, False)
+    restored = ReplayBuffer(4, (1,))
+    restored.load_state_dict(buffer.state_dict())
+    assert all(np.array_equal(a, b) for a, b in zip(buffer.state_dict().values(), restored.state_dict().values()))
+    with pytest.raises(ValueError, match="capacity and shapes of the saved one"):
+        ReplayBuffer(8, (1,)).load_state_dict(buffer.state_dict())
+
+
+# ----------------------------------------------------------------- frame stack
+def test_frame_stack_pads_with_the_reset_frame_and_shifts():
+    stack = FrameStack(3)
+    assert stack.reset(np.full((2, 2), 1)).tolist() == [[[1, 1]] * 2] * 3
+    stacked = stack.step(np.full((2, 2), 2))
+    assert stacked[:, 0, 0].tolist() == [1, 1, 2]
+    with pytest.raises(ValueError, match=r"frames must have shape \(2, 2\)"):
+        stack.step(np.zeros((3, 3)))
+    with pytest.raises(RuntimeError, match="call reset"):
+        FrameStack(2).step(np.zeros((2, 2)))
+
+
+# ----------------------------------------------------------------- frame buffer on real rollouts
+def rollout(env, steps, seed):
+    """Yield (obs_stack, action, reward, next_stack, terminated, truncated) from gymnasium's frame stack."""
+    rng = np.random.default_rng(seed)
+    env.action_space.seed(seed)
+    observation, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        action = env.action_space.sample()
+        next_observation, reward, terminated, truncated, _ = env.step(action)
+        yield observation, action, reward, next_observation, terminated, truncated
+        observation = env.reset(seed=int(rng.integers(1000)))[0] if terminated or truncated else next_observation
+
+
+def pong(stack):
+    return gym.wrappers.TimeLimit(make_atari("ALE/Pong-v5", stack_size=stack), max_episode_steps=23)
+
+
+def carracing(stack):
+    env = gym.wrappers.TimeLimit(CarRacingPreprocessing(gym.make("CarRacing-v3"), action_repeat=2),
+                                 max_episode_steps=17)
+    return gym.wrappers.FrameStackObservation(env, stack)
+
+
+@pytest.mark.parametrize("make", [pong, carracing], ids=["Pong", "CarRacing"])
+def test_frame_buffer_rebuilds_gymnasiums_stacks_across_episode_ends_and_wrap_around(make):
+    stack_size, capacity, steps = 4, 50, 140  # ~7 episodes; the ring wraps almost three times
+    env = make(stack_size)
+    buffer = FrameReplayBuffer(capacity, (84, 84), stack_size)
+    seen = {}
+    for t, (obs, _, reward, next_obs, terminated, truncated) in enumerate(rollout(env, steps, seed=1)):
+        buffer.add(obs, t, reward, next_obs, terminated, truncated)  # the step number as action identifies it
+        seen[t] = (obs, next_obs, terminated, truncated)
+    batch = buffer.sample(2000, np.random.default_rng(0))
+    sampled = set(batch.actions.tolist())
+    oldest_in_ring = buffer.frames_written - capacity
+    assert len(sampled) > 30 and min(sampled) > steps - capacity - 1
+    for i, t in enumerate(batch.actions.tolist()):
+        obs, next_obs, terminated, truncated = seen[t]
+        assert np.array_equal(batch.observations[i].numpy(), obs), f"observation stack of step {t}"
+        assert np.array_equal(batch.next_observations[i].numpy(), next_obs), f"next stack of step {t}"
+        assert batch.terminated[i] == terminated and batch.truncated[i] == truncated
+    assert oldest_in_ring > 0
+
+
+def test_frame_buffer_matches_the_acting_frame_stack():
+    env = make_atari("ALE/Pong-v5")
+    stack, buffer = FrameStack(4), FrameReplayBuffer(100, (84, 84), 4)
+    obs = stack.reset(env.reset(seed=0)[0])
+    expected = []
+    for t in range(30):
+        frame, reward, terminated, truncated, _ = env.step(t % 6)
+        next_obs = stack.step(frame)
+        buffer.add(obs, t, reward, next_obs, terminated, truncated)
+        expected.append((obs, next_obs))
+        obs = next_obs
+    batch = buffer.sample(100, np.random.default_rng(1))
+    for i, t in enumerate(batch.actions.tolist()):
+        assert np.array_equal(batch.observations[i].numpy(), expected[t][0])
+        assert np.array_equal(batch.next_observations[i].numpy(), expected[t][1])
+
+
+def test_frame_buffer_memory_is_one_frame_per_transition():
+    buffer = FrameReplayBuffer(100_000, (84, 84), 4)
+    assert buffer.nbytes / buffer.capacity <= 1.1 * 84 * 84
+
+
+def test_frame_buffer_refuses_stacks_of_the_wrong_shape():
+    buffer = FrameReplayBuffer(10, (84, 84), 4)
+    with pytest.raises(ValueError, match=r"frame stacks of shape \(4, 84, 84\)"):
+        buffer.add(np.zeros((84, 84, 4)), 0, 0.0, np.zeros((84, 84, 4)), False, False)
+
+
+def test_frame_buffer_state_round_trips():
+    buffer = FrameReplayBuffer(10, (2, 2), 2)
+    obs = np.zeros((2, 2, 2), dtype=np.uint8)
+    for t in range(13):
+        next_obs = np.stack([obs[-1], np.full((2, 2), t + 1)])
+        buffer.add(obs, t, 0.0, next_obs, t % 5 == 4, False)
+        obs = next_obs
+    restored = FrameReplayBuffer(10, (2, 2), 2)
+    restored.load_state_dict(buffer.state_dict())
+    a, b = buffer.sample(16, np.random.default_rng(3)), restored.sample(16, np.random.default_rng(3))
+    assert all(torch.equal(x, y) for x, y in zip(vars(a).values(), vars(b).values()))

@@ -1,0 +1,72 @@
+"""Networks check their inputs and have the published shapes; noise is seeded and resettable."""
+
+import numpy as np
+import pytest
+import torch
+
+from rl_course.networks import Actor, Critic, NatureCNN, PixelActor, PixelCritic, mlp
+from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+
+
+def test_nature_cnn_has_the_papers_layers():
+    net = NatureCNN(6)
+    convs = [m for m in net.features if isinstance(m, torch.nn.Conv2d)]
+    assert [(c.out_channels, c.kernel_size, c.stride) for c in convs] == [
+        (32, (8, 8), (4, 4)), (64, (4, 4), (2, 2)), (64, (3, 3), (1, 1))]
+    assert [(m.in_features, m.out_features) for m in net.head if isinstance(m, torch.nn.Linear)] == [(3136, 512), (512, 6)]
+    frames = torch.randint(0, 256, (2, 4, 84, 84), dtype=torch.uint8)
+    assert net(frames).shape == (2, 6)
+    assert torch.allclose(net(frames), net(frames.float() / 255), atol=1e-6)  # uint8 is scaled inside
+
+
+@pytest.mark.parametrize("frames, message", [
+    (torch.zeros(4, 84, 84, dtype=torch.uint8), r"\(batch, 4, 84, 84\), got \(4, 84, 84\); add the batch"),
+    (torch.zeros(1, 84, 84, 4, dtype=torch.uint8), r"got \(1, 84, 84, 4\)"),
+    (torch.full((1, 4, 84, 84), 255.0), "float frames must be scaled to"),
+])
+def test_nature_cnn_says_what_input_it_expected(frames, message):
+    with pytest.raises(ValueError, match=message):
+        NatureCNN(6)(frames)
+
+
+def test_actor_respects_the_action_box_and_critic_returns_one_value_per_pair():
+    low, high = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0])
+    actor = Actor(5, low, high, hidden=(16,))
+    with torch.no_grad():
+        actor.body[-2].bias.fill_(100.0)  # saturate the tanh: actions at the upper bounds
+    assert torch.allclose(actor(torch.zeros(2, 5)), torch.tensor([[1.0, 1.0, 1.0]] * 2))
+    critic = Critic(5, 3, hidden=(16,))
+    assert critic(torch.zeros(7, 5), torch.zeros(7, 3)).shape == (7,)
+    with pytest.raises(ValueError, match=r"Critic \(actions\) expects input of shape \(batch, 3\)"):
+        critic(torch.zeros(7, 5), torch.zeros(7, 2))
+
+
+def test_pixel_actor_and_critic_take_uint8_stacks():
+    frames = torch.randint(0, 256, (3, 4, 84, 84), dtype=torch.uint8)
+    actions = PixelActor(np.array([-1.0, 0, 0]), np.array([1.0, 1, 1]))(frames)
+    assert actions.shape == (3, 3) and (actions[:, 1:] >= 0).all()
+    assert PixelCritic(3)(frames, actions).shape == (3,)
+
+
+def test_mlp_needs_two_sizes():
+    assert len(mlp([3, 4, 5])) == 3
+    with pytest.raises(ValueError, match="at least input and output sizes"):
+        mlp([3])
+
+
+def test_gaussian_noise_is_seeded():
+    a, b = GaussianNoise(4, 0.1, seed=1), GaussianNoise(4, 0.1, seed=1)
+    samples = np.array([a.sample() for _ in range(2000)])
+    assert np.array_equal(samples[0], b.sample()) and samples.shape == (2000, 4)
+    assert abs(samples.std() - 0.1) < 0.01 and abs(samples.mean()) < 0.01
+
+
+def test_ornstein_uhlenbeck_noise_is_correlated_seeded_and_resets():
+    noise = OrnsteinUhlenbeckNoise(2, sigma=0.3, seed=0)
+    path = np.array([noise.sample() for _ in range(5000)])
+    lag_one = np.corrcoef(path[:-1, 0], path[1:, 0])[0, 1]
+    assert lag_one > 0.9  # consecutive values are close: temporally correlated
+    noise.reset()
+    assert np.array_equal(noise.state, np.zeros(2))
+    again = OrnsteinUhlenbeckNoise(2, sigma=0.3, seed=0)
+    assert np.array_equal(again.sample(), path[0])
