@@ -138,14 +138,15 @@ class FrameReplayBuffer(Resumable):
         self.has_transition = np.zeros(capacity, dtype=bool)  # False for an episode's first frame
         self.actions = np.zeros((capacity, *self.action_shape), dtype=action_dtype)
         self.rewards = np.zeros(capacity, dtype=np.float32)
-        self.terminated = np.zeros(capacity, dtype=bool)
-        self.truncated = np.zeros(capacity, dtype=bool)
+        self.terminated = np.zeros(capacity, dtype=np.float32)
+        self.truncated = np.zeros(capacity, dtype=np.float32)
+        self.size = 0  # transitions held
         self.frames_written = 0  # absolute index of the next frame; its slot is frames_written % capacity
         self.current_episode_start = -1  # -1: no episode open, the next add starts one
 
     def __len__(self) -> int:
         """The number of transitions held (reset frames are not transitions)."""
-        return int(self.has_transition.sum())
+        return self.size
 
     @property
     def nbytes(self) -> int:
@@ -156,6 +157,7 @@ class FrameReplayBuffer(Resumable):
         slot = self.frames_written % self.capacity
         self.frames[slot] = frame
         self.episode_start[slot] = self.current_episode_start
+        self.size += (transition is not None) - int(self.has_transition[slot])
         self.has_transition[slot] = transition is not None
         if transition is not None:
             self.actions[slot], self.rewards[slot], self.terminated[slot], self.truncated[slot] = transition
@@ -198,7 +200,10 @@ class FrameReplayBuffer(Resumable):
         absolute = self._absolute(slots)
         # frames t-k .. t of each transition, clamped to its episode's first frame: (batch, k + 1)
         window = np.maximum(absolute[:, None] + np.arange(-self.stack_size, 1), self.episode_start[slots, None])
-        stacks = torch.from_numpy(self.frames[window % self.capacity]).to(self.device)
+        slots_needed = torch.from_numpy((window % self.capacity).ravel())
+        # torch's index_select gathers the frames about twice as fast as NumPy's fancy indexing
+        stacks = torch.from_numpy(self.frames).index_select(0, slots_needed).view(batch_size, -1, *self.frame_shape)
+        stacks = stacks.to(self.device)
         tensor = lambda array: torch.from_numpy(array).to(self.device)
         return Batch(stacks[:, :-1], tensor(self.actions[slots]), tensor(self.rewards[slots]), stacks[:, 1:],
-                     tensor(self.terminated[slots].astype(np.float32)), tensor(self.truncated[slots].astype(np.float32)))
+                     tensor(self.terminated[slots]), tensor(self.truncated[slots]))
