@@ -98,6 +98,11 @@ class ReplayBuffer(Resumable):
         self.position = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
+    def truncate_last_episode(self) -> None:
+        """Training stopped mid-episode: mark its last transition truncated (it still bootstraps)."""
+        if self.size:
+            self.truncated[(self.position - 1) % self.capacity] = 1.0
+
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         """``batch_size`` transitions drawn uniformly (with replacement)."""
         if self.size == 0:
@@ -176,6 +181,12 @@ class FrameReplayBuffer(Resumable):
             self._write(observation[-1], None)
         self._write(next_observation[-1], (action, reward, terminated, truncated))
         if terminated or truncated:
+            self.current_episode_start = -1
+
+    def truncate_last_episode(self) -> None:
+        """Training stopped mid-episode: mark its last transition truncated, so the next add starts a new episode."""
+        if self.current_episode_start >= 0:
+            self.truncated[(self.frames_written - 1) % self.capacity] = 1.0
             self.current_episode_start = -1
 
     def _absolute(self, slots: np.ndarray) -> np.ndarray:

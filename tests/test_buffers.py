@@ -148,3 +148,15 @@ def test_frame_buffer_state_round_trips():
     restored.load_state_dict(buffer.state_dict())
     a, b = buffer.sample(16, np.random.default_rng(3)), restored.sample(16, np.random.default_rng(3))
     assert all(torch.equal(x, y) for x, y in zip(vars(a).values(), vars(b).values()))
+
+
+def test_an_episode_cut_by_the_end_of_training_is_not_continued_by_the_next():
+    buffer = FrameReplayBuffer(20, (1, 1), 2)
+    frame = lambda v: np.full((1, 1), v, dtype=np.uint8)
+    buffer.add(np.stack([frame(1), frame(1)]), 0, 0.0, np.stack([frame(1), frame(2)]), False, False)
+    buffer.truncate_last_episode()
+    buffer.add(np.stack([frame(7), frame(7)]), 1, 0.0, np.stack([frame(7), frame(8)]), False, False)
+    batch = buffer.sample(50, np.random.default_rng(0))
+    for action, obs, truncated in zip(batch.actions.tolist(), batch.observations, batch.truncated.tolist()):
+        assert obs.flatten().tolist() == ([1, 1] if action == 0 else [7, 7])
+        assert truncated == (action == 0)

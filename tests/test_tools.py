@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 from rl_course import plotting, pretrained, tabular
 from rl_course.checkpoints import atomic_write
-from rl_course.envs import DiscretizeObservation
+from rl_course.envs import CarRacingPreprocessing, DiscretizeObservation, make_atari
 from rl_course.evaluation import evaluate
 from rl_course.video import embed_mp4, encode_mp4, record_episode
 from tests.conftest import ROOT
@@ -26,6 +26,31 @@ def test_discretize_passes_gymnasiums_checker_and_bins_correctly():
     assert env.observation_space.n == 2 * 3 * 4 * 2
     # x=0.5 -> bin 1 of 2, x_dot=-2 -> 0 of 3, theta=0.05 -> 2 of 4, theta_dot=-1 -> 0 of 2
     assert env.observation(np.array([0.5, -2.0, 0.05, -1.0])) == np.ravel_multi_index((1, 0, 2, 0), (2, 3, 4, 2))
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_carracing_preprocessing_passes_the_checker_and_crops_the_dashboard():
+    env = CarRacingPreprocessing(gym.make("CarRacing-v3").unwrapped, action_repeat=3)
+    check_env(env, skip_render_check=True)
+    frame, _ = env.reset(seed=0)
+    assert frame.shape == (84, 84) and frame.dtype == np.uint8
+    rgb = np.zeros((96, 96, 3), dtype=np.uint8)
+    rgb[-12:] = 255  # a white dashboard disappears
+    assert env.frame(rgb).max() == 0
+
+
+def test_carracing_preprocessing_rejects_other_frames_and_repeats():
+    with pytest.raises(ValueError, match=r"CarRacing's \(96, 96, 3\) frames"):
+        CarRacingPreprocessing(gym.make("CartPole-v1"))
+    with pytest.raises(ValueError, match="action_repeat must be at least 1"):
+        CarRacingPreprocessing(gym.make("CarRacing-v3"), action_repeat=0)
+
+
+def test_atari_preprocessing_gives_84x84_grayscale_stacks():
+    env = make_atari("ALE/Pong-v5", stack_size=4)
+    observation, _ = env.reset(seed=0)
+    assert observation.shape == (4, 84, 84) and observation.dtype == np.uint8
+    assert make_atari("ALE/Pong-v5").observation_space.shape == (84, 84)
 
 
 @pytest.mark.parametrize("edges, message", [

@@ -1,0 +1,330 @@
+"""Agents: the training loop, evaluation, logging and checkpoints, written once.
+
+A notebook subclasses a base agent and overrides only the algorithm:
+
+    decide_agent_actions(observation, exploring) -> action
+    update_behavior_network() -> {"loss": ...}      one gradient step from the replay buffer
+    update_target_network()                         how the target networks follow (optional)
+
+``Agent.train`` then acts, stores transitions, learns, evaluates, logs and
+checkpoints. Episode ``i`` of training is reset with seed ``seed + i`` and
+checkpoints are written at episode ends, so a resumed run continues exactly
+as the uninterrupted one would have.
+"""
+
+from __future__ import annotations
+
+import copy
+import random
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+from tqdm.auto import tqdm
+
+from rl_course.checkpoints import atomic_write
+from rl_course.evaluation import Evaluation, evaluate
+from rl_course.metrics import MetricsLog
+
+CHECKPOINT_FORMAT = 1
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """Polyak averaging, in place: target <- tau * source + (1 - tau) * target."""
+    with torch.no_grad():
+        for target_parameter, parameter in zip(target.parameters(), source.parameters()):
+            target_parameter.lerp_(parameter, tau)
+
+
+def hard_update(target: nn.Module, source: nn.Module) -> None:
+    """Copy ``source``'s weights into ``target`` (DQN's periodic target sync)."""
+    target.load_state_dict(source.state_dict())
+
+
+def _to_saveable(value):
+    """NumPy arrays -> tensors, recursively: ``torch.load(weights_only=True)`` accepts tensors, not arrays."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if isinstance(value, dict):
+        return {k: _to_saveable(v) for k, v in value.items()}
+    return value
+
+
+def _from_saved(value):
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {k: _from_saved(v) for k, v in value.items()}
+    return value
+
+
+class Agent(ABC):
+    """The loop around an algorithm. Subclasses fill ``self.networks`` and ``self.optimizers`` (name -> object)."""
+
+    def __init__(self, env: gym.Env, replay_buffer, seed: int, device: str | torch.device = "cpu",
+                 metrics: MetricsLog | None = None):
+        self.env, self.replay_buffer, self.seed = env, replay_buffer, int(seed)
+        self.device = torch.device(device)
+        self.metrics = metrics if metrics is not None else MetricsLog()
+        self.rng = np.random.default_rng(seed)  # mini-batch sampling
+        env.action_space.seed(seed)  # warm-up actions
+        self.networks: dict[str, nn.Module] = {}
+        self.optimizers: dict[str, torch.optim.Optimizer] = {}
+        self.total_time_step = 0
+        self.episode = 0
+
+    # ------------------------------------------------------------- the algorithm (override)
+    @abstractmethod
+    def decide_agent_actions(self, observation, exploring: bool):
+        """The action for one observation; ``exploring`` adds the exploration of training."""
+
+    @abstractmethod
+    def update_behavior_network(self) -> dict[str, float]:
+        """One learning step on a mini-batch from ``self.replay_buffer``; returns metrics to log."""
+
+    def update_target_network(self) -> None:
+        """Move the target networks after a learning step; agents without targets keep this no-op."""
+
+    def random_generators(self) -> dict[str, np.random.Generator]:
+        """Every generator a checkpoint must save; subclasses add theirs (e.g. exploration noise)."""
+        return {"agent": self.rng, "action_space": self.env.action_space.np_random}
+
+    def update(self) -> dict[str, float]:
+        metrics = self.update_behavior_network()
+        self.update_target_network()
+        return metrics
+
+    # ------------------------------------------------------------- the loop
+    def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, eval_every: int = 0,
+              eval_seeds: Sequence[int] = (), eval_env: gym.Env | None = None, checkpoint_path: str | Path | None = None,
+              checkpoint_every: int = 0, progress: bool = True) -> MetricsLog:
+        """Train until ``total_steps`` environment steps (counting those of earlier, resumed runs).
+
+        The first ``warmup_steps`` actions are uniformly random; afterwards a
+        learning step follows every ``update_every`` environment steps. Every
+        ``eval_every`` steps the policy without exploration is evaluated on
+        ``eval_seeds`` in ``eval_env``. With ``checkpoint_path``, a checkpoint
+        is written at the first episode end after every ``checkpoint_every``
+        steps: resuming from it continues exactly as this run goes on. At the
+        end, an episode still in progress counts as truncated, and a last
+        checkpoint is written.
+        """
+        if eval_every and (not eval_seeds or eval_env is None):
+            raise ValueError("eval_every needs eval_seeds and an eval_env (a separate copy of the environment: "
+                             "evaluating on the training env would cut its episode short)")
+        bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step")
+        observation, _ = self.env.reset(seed=self.seed + self.episode)
+        episode_return, episode_length, last_checkpoint = 0.0, 0, self.total_time_step
+        while self.total_time_step < total_steps:
+            if self.total_time_step < warmup_steps:
+                action = self.env.action_space.sample()
+            else:
+                with torch.no_grad():
+                    action = self.decide_agent_actions(observation, exploring=True)
+            next_observation, reward, terminated, truncated, _ = self.env.step(action)
+            self.replay_buffer.add(observation, action, reward, next_observation, terminated, truncated)
+            observation = next_observation  # the step that is easy to forget
+            self.total_time_step += 1
+            episode_return, episode_length = episode_return + float(reward), episode_length + 1
+            bar.update(1)
+            if self.total_time_step > warmup_steps and self.total_time_step % update_every == 0:
+                losses = self.update()
+                if self.total_time_step % 100 == 0:
+                    self.metrics.log(self.total_time_step, **losses)
+            if eval_every and self.total_time_step % eval_every == 0:
+                result = self.evaluate(eval_seeds, eval_env)
+                self.metrics.log(self.total_time_step, eval_return=result.mean)
+            if terminated or truncated:
+                self.metrics.log(self.total_time_step, episode_return=episode_return, episode_length=episode_length)
+                bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}")
+                self.episode += 1
+                if checkpoint_path and checkpoint_every and self.total_time_step - last_checkpoint >= checkpoint_every:
+                    self.save_checkpoint(checkpoint_path)
+                    last_checkpoint = self.total_time_step
+                observation, _ = self.env.reset(seed=self.seed + self.episode)
+                episode_return, episode_length = 0.0, 0
+        bar.close()
+        if episode_length:  # stopped mid-episode: it ends here, so the next run starts a fresh one
+            self.replay_buffer.truncate_last_episode()
+            self.metrics.log(self.total_time_step, episode_return=episode_return, episode_length=episode_length)
+            self.episode += 1
+        if checkpoint_path:
+            self.save_checkpoint(checkpoint_path)
+        return self.metrics
+
+    def evaluate(self, seeds: Sequence[int], env: gym.Env | None = None) -> Evaluation:
+        """The policy without exploration, one episode per seed (on ``env``, default the training env's copy)."""
+        env = env if env is not None else self.env
+
+        def policy(observation):
+            with torch.no_grad():
+                return self.decide_agent_actions(observation, exploring=False)
+        for network in self.networks.values():
+            network.eval()
+        try:
+            return evaluate(env, policy, seeds)
+        finally:
+            for network in self.networks.values():
+                network.train()
+
+    # ------------------------------------------------------------- weights and checkpoints
+    def save(self, path: str | Path, names: Sequence[str] | None = None) -> None:
+        """Write the weights of ``names`` (default: every network), atomically, each under its own name."""
+        names = list(self.networks) if names is None else list(names)
+        unknown = [n for n in names if n not in self.networks]
+        if unknown:
+            raise KeyError(f"no network named {unknown}; this agent has {sorted(self.networks)}")
+        weights = {"agent": type(self).__name__, "networks": {n: self.networks[n].state_dict() for n in names}}
+        atomic_write(Path(path), lambda temporary: torch.save(weights, temporary))
+
+    def load(self, path: str | Path) -> None:
+        """Load weights written by :meth:`save`: each network from the entry of its own name."""
+        saved = torch.load(path, map_location=self.device, weights_only=True)
+        self._load_networks(saved["networks"], str(path), require_all=False)
+
+    def _load_networks(self, states: dict, where: str, require_all: bool) -> None:
+        unknown = sorted(set(states) - set(self.networks))
+        missing = sorted(set(self.networks) - set(states)) if require_all else []
+        if unknown or missing:
+            raise KeyError(f"{where} holds weights of {sorted(states)}; this agent has {sorted(self.networks)}")
+        for name, network_state in states.items():
+            try:
+                self.networks[name].load_state_dict(network_state)
+            except RuntimeError as error:  # torch lists the missing, unexpected and mis-sized keys
+                raise ValueError(f"the weights of {name!r} in {where} do not fit this agent's {name!r} "
+                                 f"(another architecture?):\n{error}") from None
+
+    def save_checkpoint(self, path: str | Path) -> None:
+        """Everything to resume: networks, optimisers, replay buffer, counters, metrics, every RNG state."""
+        state = {
+            "format": CHECKPOINT_FORMAT, "agent": type(self).__name__,
+            "networks": {n: m.state_dict() for n, m in self.networks.items()},
+            "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
+            "replay_buffer": _to_saveable(self.replay_buffer.state_dict()),
+            "counters": {"total_time_step": self.total_time_step, "episode": self.episode},
+            "metrics": {name: list(rows) for name, rows in self.metrics.history.items()},
+            "generators": {n: g.bit_generator.state for n, g in self.random_generators().items()},
+            "torch_rng": torch.get_rng_state(), "numpy_rng": _to_saveable(np.random.get_state(legacy=False)),
+            "python_rng": random.getstate(),
+        }
+        atomic_write(Path(path), lambda temporary: torch.save(state, temporary))
+
+    def load_checkpoint(self, path: str | Path) -> None:
+        """Restore a checkpoint of an agent built the same way; ``train`` then continues the run."""
+        state = torch.load(path, map_location=self.device, weights_only=True)
+        if state.get("format") != CHECKPOINT_FORMAT or state.get("agent") != type(self).__name__:
+            raise ValueError(f"{path} is a checkpoint of {state.get('agent')!r} (format {state.get('format')}), "
+                             f"not of this {type(self).__name__}")
+        self._load_networks(state["networks"], str(path), require_all=True)
+        for name, optimizer_state in state["optimizers"].items():
+            self.optimizers[name].load_state_dict(optimizer_state)
+        self.replay_buffer.load_state_dict(_from_saved(state["replay_buffer"]))
+        self.total_time_step, self.episode = state["counters"]["total_time_step"], state["counters"]["episode"]
+        self.metrics.history.clear()
+        self.metrics.history.update({name: [tuple(row) for row in rows] for name, rows in state["metrics"].items()})
+        for name, generator in self.random_generators().items():
+            generator.bit_generator.state = state["generators"][name]
+        torch.set_rng_state(state["torch_rng"])
+        np.random.set_state(_from_saved(state["numpy_rng"]))
+        random.setstate(tuple(state["python_rng"]))
+
+
+def frozen_copy(network: nn.Module) -> nn.Module:
+    """A target network: a copy of ``network`` that the optimiser never touches."""
+    target = copy.deepcopy(network)
+    for parameter in target.parameters():
+        parameter.requires_grad_(False)
+    return target
+
+
+class DQNBaseAgent(Agent):
+    """DQN's shape (Mnih et al. 2015): ``q_net``, its ``target_q_net``, one Adam optimiser.
+
+    The target network is a hard copy of ``q_net`` every ``target_update_every``
+    environment steps (a multiple of ``train``'s ``update_every``).
+    ``epsilon_at(step)`` is the exploration rate at an environment step.
+    Subclasses write ``decide_agent_actions`` and ``update_behavior_network``.
+    """
+
+    def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
+                 lr: float = 1e-4, batch_size: int = 32, target_update_every: int = 1000, max_grad_norm: float = 10.0,
+                 device="cpu", metrics: MetricsLog | None = None):
+        super().__init__(env, replay_buffer, seed, device, metrics)
+        self.epsilon_at, self.gamma, self.batch_size = epsilon_at, gamma, batch_size
+        self.target_update_every, self.max_grad_norm = target_update_every, max_grad_norm
+        self.q_net = q_net.to(self.device)
+        self.target_q_net = frozen_copy(self.q_net)
+        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr)
+        self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
+        self.optimizers = {"q_net": self.optimizer}
+
+    def update_target_network(self) -> None:
+        if self.total_time_step % self.target_update_every == 0:
+            hard_update(self.target_q_net, self.q_net)
+
+
+class DDPGBaseAgent(Agent):
+    """DDPG's shape (Lillicrap et al. 2015): actor, critic, their targets (soft updates), exploration noise."""
+
+    def __init__(self, env, replay_buffer, actor: nn.Module, critic: nn.Module, noise, seed: int, *,
+                 gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 1e-4, lr_critic: float = 1e-3,
+                 batch_size: int = 256, device="cpu", metrics: MetricsLog | None = None):
+        super().__init__(env, replay_buffer, seed, device, metrics)
+        self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
+        self.actor, self.critic = actor.to(self.device), critic.to(self.device)
+        self.target_actor, self.target_critic = frozen_copy(self.actor), frozen_copy(self.critic)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=lr_actor)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=lr_critic)
+        self.networks = {"actor": self.actor, "critic": self.critic,
+                         "target_actor": self.target_actor, "target_critic": self.target_critic}
+        self.optimizers = {"actor": self.actor_opt, "critic": self.critic_opt}
+
+    def random_generators(self):
+        return {**super().random_generators(), "noise": self.noise.rng}
+
+    def update_target_network(self) -> None:
+        soft_update(self.target_actor, self.actor, self.tau)
+        soft_update(self.target_critic, self.critic, self.tau)
+
+
+class TD3BaseAgent(Agent):
+    """TD3's shape (Fujimoto et al. 2018), with the names of the course's TD3 lab.
+
+    ``actor_net``, twin critics ``critic_net1`` / ``critic_net2``, a target of
+    each, optimisers ``actor_opt``, ``critic_opt1``, ``critic_opt2``. The
+    targets follow by soft updates every ``update_freq`` steps (the delayed
+    policy update); ``update_behavior_network`` updates the critics every call
+    and the actor only when ``self.total_time_step % self.update_freq == 0``.
+    """
+
+    def __init__(self, env, replay_buffer, actor: nn.Module, critic1: nn.Module, critic2: nn.Module, noise,
+                 seed: int, *, gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 3e-4,
+                 lr_critic: float = 3e-4, batch_size: int = 256, update_freq: int = 2, target_noise: float = 0.2,
+                 noise_clip: float = 0.5, device="cpu", metrics: MetricsLog | None = None):
+        super().__init__(env, replay_buffer, seed, device, metrics)
+        self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
+        self.update_freq, self.target_noise, self.noise_clip = update_freq, target_noise, noise_clip
+        self.actor_net = actor.to(self.device)
+        self.critic_net1, self.critic_net2 = critic1.to(self.device), critic2.to(self.device)
+        self.target_actor_net = frozen_copy(self.actor_net)
+        self.target_critic_net1, self.target_critic_net2 = frozen_copy(self.critic_net1), frozen_copy(self.critic_net2)
+        self.actor_opt = torch.optim.Adam(self.actor_net.parameters(), lr=lr_actor)
+        self.critic_opt1 = torch.optim.Adam(self.critic_net1.parameters(), lr=lr_critic)
+        self.critic_opt2 = torch.optim.Adam(self.critic_net2.parameters(), lr=lr_critic)
+        self.networks = {"actor_net": self.actor_net, "critic_net1": self.critic_net1, "critic_net2": self.critic_net2,
+                         "target_actor_net": self.target_actor_net, "target_critic_net1": self.target_critic_net1,
+                         "target_critic_net2": self.target_critic_net2}
+        self.optimizers = {"actor_opt": self.actor_opt, "critic_opt1": self.critic_opt1, "critic_opt2": self.critic_opt2}
+
+    def random_generators(self):
+        return {**super().random_generators(), "noise": self.noise.rng}
+
+    def update_target_network(self) -> None:
+        if self.total_time_step % self.update_freq == 0:
+            soft_update(self.target_actor_net, self.actor_net, self.tau)
+            soft_update(self.target_critic_net1, self.critic_net1, self.tau)
+            soft_update(self.target_critic_net2, self.critic_net2, self.tau)

@@ -1,0 +1,165 @@
+"""Agents: the loop runs, checkpoints resume the run exactly, weights load back into the right network."""
+
+import shutil
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from rl_course.agents import DQNBaseAgent, TD3BaseAgent, hard_update, soft_update
+from rl_course.buffers import ReplayBuffer
+from rl_course.networks import Actor, Critic, mlp
+from rl_course.noise import GaussianNoise
+
+
+class TinyDQN(DQNBaseAgent):
+    """What notebook 02 writes, in brief: epsilon-greedy acting and one TD step."""
+
+    def decide_agent_actions(self, observation, exploring):
+        if exploring and self.rng.random() < self.epsilon_at(self.total_time_step):
+            return int(self.rng.integers(2))
+        return int(self.q_net(torch.as_tensor(observation)[None]).argmax())
+
+    def update_behavior_network(self):
+        batch = self.replay_buffer.sample(self.batch_size, self.rng)
+        with torch.no_grad():
+            target = batch.rewards + self.gamma * (1 - batch.terminated) * self.target_q_net(batch.next_observations).max(1).values
+        q = self.q_net(batch.observations).gather(1, batch.actions[:, None]).squeeze(1)
+        loss = F.smooth_l1_loss(q, target)
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.step()
+        return {"loss": loss.item()}
+
+
+def make_dqn(seed=0):
+    torch.manual_seed(seed)
+    env = gym.make("CartPole-v1")
+    return TinyDQN(env, ReplayBuffer(5000, (4,)), mlp([4, 32, 2]), seed, epsilon_at=lambda step: 0.3,
+                   batch_size=16, target_update_every=50)
+
+
+def test_training_logs_episodes_and_losses():
+    agent = make_dqn()
+    metrics = agent.train(400, warmup_steps=100, progress=False)
+    steps, returns = metrics.series("episode_return")
+    assert steps[-1] == 400 and returns.sum() == 400  # every step is in exactly one episode (the last cut short)
+    assert len(metrics.series("loss")[0]) == 3  # logged every 100 steps once learning started
+    assert len(agent.replay_buffer) == 400 and agent.replay_buffer.truncated[399] == 1.0
+
+
+def test_a_resumed_run_continues_exactly_like_the_uninterrupted_one(tmp_path):
+    uninterrupted = make_dqn()
+    snapshots = []
+    save = uninterrupted.save_checkpoint
+
+    def save_and_keep(path):
+        save(path)
+        snapshots.append(shutil.copy(path, tmp_path / f"snapshot{len(snapshots)}.pt"))
+    uninterrupted.save_checkpoint = save_and_keep
+    uninterrupted.train(700, warmup_steps=100, checkpoint_path=tmp_path / "run.pt", checkpoint_every=250,
+                        progress=False)
+    assert len(snapshots) >= 2
+
+    resumed = make_dqn(seed=0)
+    torch.manual_seed(123)  # whatever happened in between: the checkpoint restores every RNG
+    np.random.seed(123)
+    resumed.load_checkpoint(snapshots[0])
+    assert 250 <= resumed.total_time_step < 700
+    resumed.train(700, warmup_steps=100, progress=False)
+    for name, network in uninterrupted.networks.items():
+        for a, b in zip(network.state_dict().values(), resumed.networks[name].state_dict().values()):
+            assert torch.equal(a, b), f"{name} differs after resuming"
+    assert uninterrupted.metrics.history == resumed.metrics.history
+    assert np.array_equal(uninterrupted.replay_buffer.observations, resumed.replay_buffer.observations)
+
+
+def test_a_checkpoint_of_another_agent_is_refused(tmp_path):
+    agent = make_dqn()
+    agent.save_checkpoint(tmp_path / "dqn.pt")
+    with pytest.raises(ValueError, match="checkpoint of 'TinyDQN'"):
+        make_td3().load_checkpoint(tmp_path / "dqn.pt")
+
+
+class TinyTD3(TD3BaseAgent):
+    def decide_agent_actions(self, observation, exploring):
+        action = self.actor_net(torch.as_tensor(observation)[None])[0].numpy()
+        return np.clip(action + (self.noise.sample() if exploring else 0), -1, 1).astype(np.float32)
+
+    def update_behavior_network(self):
+        return {}
+
+
+def make_td3(seed=0, hidden=(32, 32)):
+    torch.manual_seed(seed)
+    env = gym.make("Pendulum-v1")
+    low, high = env.action_space.low, env.action_space.high
+    return TinyTD3(env, ReplayBuffer(100, (3,), (1,), action_dtype=np.float32), Actor(3, low, high, hidden),
+                   Critic(3, 1, hidden), Critic(3, 1, hidden), GaussianNoise(1, 0.1, seed), seed)
+
+
+def test_actor_and_twin_critics_round_trip_each_into_its_own_network(tmp_path):
+    """A saved actor must come back as the actor, critic 1 as critic 1: never one written over another."""
+    original = make_td3(seed=1)
+    original.save(tmp_path / "td3.pt", names=["actor_net", "critic_net1", "critic_net2"])
+    loaded = make_td3(seed=2)
+    loaded.load(tmp_path / "td3.pt")
+    for name in ("actor_net", "critic_net1", "critic_net2"):
+        for a, b in zip(original.networks[name].parameters(), loaded.networks[name].parameters()):
+            assert torch.equal(a, b), name
+    critic1, critic2 = (torch.cat([p.flatten() for p in loaded.networks[n].parameters()]) for n in ("critic_net1", "critic_net2"))
+    assert not torch.equal(critic1, critic2)
+    observation = torch.zeros(1, 3)
+    assert torch.equal(loaded.actor_net(observation), original.actor_net(observation))
+
+
+def test_weights_of_another_architecture_name_the_mismatched_keys(tmp_path):
+    make_td3(hidden=(64, 64)).save(tmp_path / "big.pt", names=["actor_net"])
+    with pytest.raises(ValueError, match=r"'actor_net'.*another architecture[\s\S]*size mismatch for body.0.weight"):
+        make_td3().load(tmp_path / "big.pt")
+
+
+def test_weights_for_a_network_the_agent_lacks_are_refused(tmp_path):
+    make_dqn().save(tmp_path / "dqn.pt")
+    with pytest.raises(KeyError, match="holds weights of"):
+        make_td3().load(tmp_path / "dqn.pt")
+    with pytest.raises(KeyError, match="no network named"):
+        make_td3().save(tmp_path / "x.pt", names=["actor"])
+
+
+def test_td3_targets_follow_only_every_update_freq_steps():
+    agent = make_td3()
+    with torch.no_grad():
+        for p in agent.actor_net.parameters():
+            p.add_(1.0)
+    before = [p.clone() for p in agent.target_actor_net.parameters()]
+    agent.total_time_step = 1
+    agent.update_target_network()
+    assert all(torch.equal(a, b) for a, b in zip(before, agent.target_actor_net.parameters()))
+    agent.total_time_step = 2
+    agent.update_target_network()
+    assert not any(torch.equal(a, b) for a, b in zip(before, agent.target_actor_net.parameters()))
+    assert not any(p.requires_grad for p in agent.target_actor_net.parameters())
+
+
+def test_soft_and_hard_updates():
+    source, target = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)
+    expected = 0.1 * source.weight + 0.9 * target.weight
+    soft_update(target, source, 0.1)
+    assert torch.allclose(target.weight, expected)
+    hard_update(target, source)
+    assert torch.equal(target.weight, source.weight)
+
+
+def test_evaluation_is_deterministic_and_restores_training_mode():
+    agent = make_dqn()
+    first, second = agent.evaluate(range(5)), agent.evaluate(range(5))
+    assert np.array_equal(first.returns, second.returns)
+    assert agent.q_net.training
+
+
+def test_evaluating_during_training_needs_its_own_env():
+    with pytest.raises(ValueError, match="eval_env"):
+        make_dqn().train(10, eval_every=5, eval_seeds=[0])
