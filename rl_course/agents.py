@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import random
+import time
 from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import Sequence
@@ -76,6 +77,7 @@ class Agent(ABC):
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
         self.total_time_step = 0
         self.episode = 0
+        self.train_seconds = 0.0  # wall time spent training, evaluations excluded
 
     # ------------------------------------------------------------- the algorithm (override)
     @abstractmethod
@@ -119,6 +121,7 @@ class Agent(ABC):
         bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step")
         observation, _ = self.env.reset(seed=self.seed + self.episode)
         episode_return, episode_length, last_checkpoint = 0.0, 0, self.total_time_step
+        started = time.perf_counter()
         while self.total_time_step < total_steps:
             if self.total_time_step < warmup_steps:
                 action = self.env.action_space.sample()
@@ -136,8 +139,10 @@ class Agent(ABC):
                 if self.total_time_step % 100 == 0:
                     self.metrics.log(self.total_time_step, **losses)
             if eval_every and self.total_time_step % eval_every == 0:
+                self.train_seconds += time.perf_counter() - started
                 result = self.evaluate(eval_seeds, eval_env)
-                self.metrics.log(self.total_time_step, eval_return=result.mean)
+                self.metrics.log(self.total_time_step, eval_return=result.mean, train_seconds=self.train_seconds)
+                started = time.perf_counter()
             if terminated or truncated:
                 self.metrics.log(self.total_time_step, episode_return=episode_return, episode_length=episode_length)
                 bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}")
@@ -147,6 +152,7 @@ class Agent(ABC):
                     last_checkpoint = self.total_time_step
                 observation, _ = self.env.reset(seed=self.seed + self.episode)
                 episode_return, episode_length = 0.0, 0
+        self.train_seconds += time.perf_counter() - started
         bar.close()
         if episode_length:  # stopped mid-episode: it ends here, so the next run starts a fresh one
             self.replay_buffer.truncate_last_episode()
@@ -205,7 +211,8 @@ class Agent(ABC):
             "networks": {n: m.state_dict() for n, m in self.networks.items()},
             "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
             "replay_buffer": _to_saveable(self.replay_buffer.state_dict()),
-            "counters": {"total_time_step": self.total_time_step, "episode": self.episode},
+            "counters": {"total_time_step": self.total_time_step, "episode": self.episode,
+                         "train_seconds": self.train_seconds},
             "metrics": {name: list(rows) for name, rows in self.metrics.history.items()},
             "generators": {n: g.bit_generator.state for n, g in self.random_generators().items()},
             "torch_rng": torch.get_rng_state(), "numpy_rng": _to_saveable(np.random.get_state(legacy=False)),
@@ -223,7 +230,9 @@ class Agent(ABC):
         for name, optimizer_state in state["optimizers"].items():
             self.optimizers[name].load_state_dict(optimizer_state)
         self.replay_buffer.load_state_dict(_from_saved(state["replay_buffer"]))
-        self.total_time_step, self.episode = state["counters"]["total_time_step"], state["counters"]["episode"]
+        counters = state["counters"]
+        self.total_time_step, self.episode, self.train_seconds = (counters["total_time_step"], counters["episode"],
+                                                                  counters["train_seconds"])
         self.metrics.history.clear()
         self.metrics.history.update({name: [tuple(row) for row in rows] for name, rows in state["metrics"].items()})
         for name, generator in self.random_generators().items():
@@ -258,7 +267,7 @@ class DQNBaseAgent(Agent):
         self.target_update_every, self.max_grad_norm = target_update_every, max_grad_norm
         self.q_net = q_net.to(self.device)
         self.target_q_net = frozen_copy(self.q_net)
-        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr)
+        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr, foreach=True)
         self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
         self.optimizers = {"q_net": self.optimizer}
 

@@ -45,22 +45,35 @@ def frames_to_unit_range(frames: torch.Tensor) -> torch.Tensor:
     return frames.float()
 
 
+class QNetwork(nn.Module):
+    """An MLP Q-network: ``(batch, obs_dim)`` -> ``(batch, n_actions)``."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden=(128, 128)):
+        super().__init__()
+        self.input_shape, self.n_actions = (obs_dim,), n_actions
+        self.body = mlp([obs_dim, *hidden, n_actions])
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        check_input(observations, self.input_shape, type(self).__name__)
+        return self.body(observations.float())
+
+
 class NatureCNN(nn.Module):
-    """The convolutional torso and head of Mnih et al. (2015).
+    """The Q-network of Mnih et al. (2015).
 
     ``(batch, k, 84, 84)`` -> conv 32 8x8 stride 4 -> conv 64 4x4 stride 2 ->
-    conv 64 3x3 stride 1 -> flatten 64*7*7 = 3136 -> 512 -> ``(batch, n_outputs)``, ReLU between.
+    conv 64 3x3 stride 1 -> flatten 64*7*7 = 3136 -> 512 -> ``(batch, n_actions)``, ReLU between.
     """
 
-    def __init__(self, n_outputs: int, stack_size: int = 4):
+    def __init__(self, n_actions: int, stack_size: int = 4):
         super().__init__()
-        self.input_shape = (stack_size, 84, 84)
+        self.input_shape, self.n_actions = (stack_size, 84, 84), n_actions
         self.features = nn.Sequential(
             nn.Conv2d(stack_size, 32, kernel_size=8, stride=4), nn.ReLU(),
             nn.Conv2d(32, 64, kernel_size=4, stride=2), nn.ReLU(),
             nn.Conv2d(64, 64, kernel_size=3, stride=1), nn.ReLU(),
             nn.Flatten())
-        self.head = mlp([3136, 512, n_outputs])
+        self.head = mlp([3136, 512, n_actions])
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         check_input(frames, self.input_shape, type(self).__name__)
