@@ -253,15 +253,15 @@ def frozen_copy(network: nn.Module) -> nn.Module:
 class DQNBaseAgent(Agent):
     """DQN's shape (Mnih et al. 2015): ``q_net``, its ``target_q_net``, one Adam optimiser.
 
-    The target network is a hard copy of ``q_net`` every ``target_update_every``
-    environment steps (a multiple of ``train``'s ``update_every``).
+    Subclasses sync the target network with ``q_net`` every ``target_update_every``
+    environment steps (a multiple of ``train``'s ``update_every``) in ``update_target_network``.
     ``epsilon_at(step)`` is the exploration rate at an environment step.
     Subclasses write ``decide_agent_actions`` and ``update_behavior_network``.
     """
 
     def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
-                 lr: float = 1e-4, batch_size: int = 32, target_update_every: int = 1000, max_grad_norm: float = 10.0,
-                 device="cpu", metrics: MetricsLog | None = None):
+                 lr: float = 1e-4, batch_size: int = 32, target_update_every: int = 1000,
+                 max_grad_norm: float = 10.0, device="cpu", metrics: MetricsLog | None = None):
         super().__init__(env, replay_buffer, seed, device, metrics)
         self.epsilon_at, self.gamma, self.batch_size = epsilon_at, gamma, batch_size
         self.target_update_every, self.max_grad_norm = target_update_every, max_grad_norm
@@ -271,13 +271,13 @@ class DQNBaseAgent(Agent):
         self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
         self.optimizers = {"q_net": self.optimizer}
 
-    def update_target_network(self) -> None:
-        if self.total_time_step % self.target_update_every == 0:
-            hard_update(self.target_q_net, self.q_net)
 
 
 class DDPGBaseAgent(Agent):
-    """DDPG's shape (Lillicrap et al. 2015): actor, critic, their targets (soft updates), exploration noise."""
+    """DDPG's shape (Lillicrap et al. 2015): actor, critic, their targets, exploration noise.
+
+    Subclasses move the targets by soft updates of rate ``tau`` in ``update_target_network``.
+    """
 
     def __init__(self, env, replay_buffer, actor: nn.Module, critic: nn.Module, noise, seed: int, *,
                  gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 1e-4, lr_critic: float = 1e-3,
@@ -295,9 +295,6 @@ class DDPGBaseAgent(Agent):
     def random_generators(self):
         return {**super().random_generators(), "noise": self.noise.rng}
 
-    def update_target_network(self) -> None:
-        soft_update(self.target_actor, self.actor, self.tau)
-        soft_update(self.target_critic, self.critic, self.tau)
 
 
 class TD3BaseAgent(Agent):

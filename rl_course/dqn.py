@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from rl_course.agents import DQNBaseAgent
+from rl_course.agents import DQNBaseAgent, hard_update
 from rl_course.buffers import Batch
 
 
@@ -31,23 +31,23 @@ def epsilon_greedy_action(q_net: nn.Module, observation: np.ndarray, epsilon: fl
     return int(q_values.argmax(dim=1).item())
 
 
-def td_target(rewards, next_observations, terminated, target_q_net, gamma) -> torch.Tensor:
-    """y = r + gamma * (1 - terminated) * max_a' Q_target(s', a'), without gradient.
+def td_target(batch: Batch, target_q_net: nn.Module, gamma: float) -> torch.Tensor:
+    """y = r + gamma * (1 - terminated) * max_a' Q_target(s', a'), without gradient: ``(batch,)``.
 
     Only termination stops the bootstrap: a transition cut by the time limit
-    (truncated) still has a future, so its target keeps the next state's value.
+    (``batch.truncated``) still has a future, so its target keeps the next state's value.
     """
     with torch.no_grad():
-        next_q = target_q_net(next_observations).max(dim=1).values
-    return rewards + gamma * (1 - terminated) * next_q
+        next_q = target_q_net(batch.next_observations).max(dim=1).values
+    return batch.rewards + gamma * (1 - batch.terminated) * next_q
 
 
-def double_dqn_target(rewards, next_observations, terminated, q_net, target_q_net, gamma) -> torch.Tensor:
+def double_dqn_target(batch: Batch, q_net: nn.Module, target_q_net: nn.Module, gamma: float) -> torch.Tensor:
     """Double DQN: the online network picks a', the target network values it (van Hasselt et al. 2016)."""
     with torch.no_grad():
-        best_actions = q_net(next_observations).argmax(dim=1, keepdim=True)
-        next_q = target_q_net(next_observations).gather(1, best_actions).squeeze(1)
-    return rewards + gamma * (1 - terminated) * next_q
+        best_actions = q_net(batch.next_observations).argmax(dim=1, keepdim=True)
+        next_q = target_q_net(batch.next_observations).gather(1, best_actions).squeeze(1)
+    return batch.rewards + gamma * (1 - batch.terminated) * next_q
 
 
 def dqn_update(q_net, optimizer, batch: Batch, targets, max_grad_norm) -> float:
@@ -73,8 +73,34 @@ class DQNAgent(DQNBaseAgent):
     def update_behavior_network(self):
         batch = self.replay_buffer.sample(self.batch_size, self.rng)
         if self.double:
-            targets = double_dqn_target(batch.rewards, batch.next_observations, batch.terminated, self.q_net,
-                                        self.target_q_net, self.gamma)
+            targets = double_dqn_target(batch, self.q_net, self.target_q_net, self.gamma)
         else:
-            targets = td_target(batch.rewards, batch.next_observations, batch.terminated, self.target_q_net, self.gamma)
+            targets = td_target(batch, self.target_q_net, self.gamma)
         return {"loss": dqn_update(self.q_net, self.optimizer, batch, targets, self.max_grad_norm)}
+
+    def update_target_network(self):
+        if self.total_time_step % self.target_update_every == 0:
+            hard_update(self.target_q_net, self.q_net)
+
+
+def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, device="cpu", metrics=None) -> DQNAgent:
+    """A ``DQNAgent`` for a vector-observation task, configured by a registry entry's hyperparameters.
+
+    ``hyperparameters``: hidden, lr, batch_size, buffer_size, gamma, target_update_every,
+    epsilon_start, epsilon_end, decay_fraction (of ``total_steps``), double, max_grad_norm.
+    """
+    from rl_course.buffers import ReplayBuffer
+    from rl_course.networks import QNetwork
+    from rl_course.tabular import linear_epsilon
+
+    h = hyperparameters
+    torch.manual_seed(seed)
+    q_net = QNetwork(env.observation_space.shape[0], env.action_space.n, tuple(h["hidden"]))
+    buffer = ReplayBuffer(h["buffer_size"], env.observation_space.shape, device=device)
+    agent = DQNAgent(env, buffer, q_net, seed, gamma=h["gamma"], lr=h["lr"], batch_size=h["batch_size"],
+                     target_update_every=h["target_update_every"], max_grad_norm=h["max_grad_norm"], device=device,
+                     metrics=metrics,
+                     epsilon_at=lambda step: linear_epsilon(step, total_steps, h["epsilon_start"], h["epsilon_end"],
+                                                            h["decay_fraction"]))
+    agent.double = h["double"]
+    return agent

@@ -97,3 +97,44 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if terminated or truncated:
                 break
         return self.frame(observation), total, terminated, truncated, info
+
+
+class FailurePenalty(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """The reward of a terminating step becomes ``penalty`` (the DQN handout's -1 on failure).
+
+    Only termination is penalised: a truncation (the time limit) is not a failure.
+    """
+
+    def __init__(self, env: gym.Env, penalty: float = -1.0):
+        gym.utils.RecordConstructorArgs.__init__(self, penalty=penalty)
+        gym.Wrapper.__init__(self, env)
+        self.penalty = penalty
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, self.penalty if terminated else reward, terminated, truncated, info
+
+
+class CartPoleShapedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """CartPole's reward shaped as in the DQN handout: more for an upright pole near the centre.
+
+    r = 0.5 (1 - |x| / 2.4) + 0.5 (1 - |theta| / 12 degrees), in [0, 1] while
+    the episode lasts, and -1 on failure. It tells the agent *how* to keep the
+    pole up, not only *that* it fell; what it risks is a different optimum
+    than the task's own (here both favour a centred, upright pole).
+    """
+
+    X_LIMIT, ANGLE_LIMIT = 2.4, 12 * 2 * np.pi / 360  # CartPole's termination thresholds
+
+    def __init__(self, env: gym.Env):
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        if env.observation_space.shape != (4,):
+            raise ValueError(f"CartPoleShapedReward expects CartPole's 4-dimensional state, got "
+                             f"{env.observation_space.shape}")
+
+    def step(self, action):
+        observation, _, terminated, truncated, info = self.env.step(action)
+        x, _, angle, _ = observation
+        shaped = 0.5 * (1 - abs(x) / self.X_LIMIT) + 0.5 * (1 - abs(angle) / self.ANGLE_LIMIT)
+        return observation, -1.0 if terminated else float(shaped), terminated, truncated, info

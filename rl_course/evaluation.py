@@ -60,3 +60,27 @@ def evaluate(env: gym.Env, policy: Callable, seeds: Sequence[int]) -> Evaluation
             lengths[episode] += 1
             done = terminated or truncated
     return Evaluation(tuple(int(s) for s in seeds), returns, lengths)
+
+
+def estimated_and_true_values(estimate: Callable, policy: Callable, env: gym.Env, seeds: Sequence[int],
+                              gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """The critic's value of each start state next to the policy's true discounted return from it.
+
+    ``estimate(observation) -> float`` is e.g. Q(s, mu(s)); the true value is a
+    Monte Carlo rollout of ``policy`` from the same reset, discounted by ``gamma``,
+    until the episode ends. Give an ``env`` whose time limit is long enough for
+    gamma^limit to vanish (the critic bootstraps through truncation, so it
+    estimates the untruncated return). Returns ``(estimated, true)``, each ``(len(seeds),)``.
+    Overestimation shows as estimated > true (Fujimoto et al. 2018, figure 1).
+    """
+    estimated, true = np.zeros(len(seeds)), np.zeros(len(seeds))
+    for i, seed in enumerate(seeds):
+        observation, _ = env.reset(seed=int(seed))
+        estimated[i] = float(estimate(observation))
+        discount, done = 1.0, False
+        while not done:
+            observation, reward, terminated, truncated, _ = env.step(policy(observation))
+            true[i] += discount * reward
+            discount *= gamma
+            done = terminated or truncated
+    return estimated, true

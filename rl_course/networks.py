@@ -80,27 +80,37 @@ class NatureCNN(nn.Module):
         return self.head(self.features(frames_to_unit_range(frames)))
 
 
+def squash_to_bounds(raw: torch.Tensor, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
+    """tanh squashes the actor's raw output to [-1, 1]; an affine map then fits it onto [low, high]."""
+    return low + (torch.tanh(raw) + 1) * (high - low) / 2
+
+
+def critic_value(critic_body: nn.Module, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """Q(s, a): the state and the action enter together, as one row ``(batch, obs_dim + action_dim)``."""
+    return critic_body(torch.cat([observations, actions], dim=1)).squeeze(1)
+
+
 class Actor(nn.Module):
     """Deterministic policy mu(s): ``(batch, obs_dim)`` -> actions ``(batch, action_dim)`` within [low, high].
 
-    A tanh output squashed to [-1, 1], then mapped affinely onto the action box,
-    so e.g. CarRacing's gas and brake land in [0, 1] and steering in [-1, 1].
+    The body's raw output goes through :func:`squash_to_bounds`, so e.g.
+    CarRacing's gas and brake land in [0, 1] and its steering in [-1, 1].
     """
 
     def __init__(self, obs_dim: int, action_low: np.ndarray, action_high: np.ndarray, hidden=(400, 300)):
         super().__init__()
         low, high = (torch.as_tensor(np.asarray(b, dtype=np.float32)) for b in (action_low, action_high))
-        self.register_buffer("action_scale", (high - low) / 2)
-        self.register_buffer("action_centre", (high + low) / 2)
+        self.register_buffer("action_low", low)
+        self.register_buffer("action_high", high)
         self.input_shape = (obs_dim,)
-        self.body = mlp([obs_dim, *hidden, len(low)], output_activation=nn.Tanh)
+        self.body = mlp([obs_dim, *hidden, len(low)])
 
     def encode(self, observations: torch.Tensor) -> torch.Tensor:
         check_input(observations, self.input_shape, type(self).__name__)
         return observations.float()
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        return self.action_centre + self.action_scale * self.body(self.encode(observations))
+        return squash_to_bounds(self.body(self.encode(observations)), self.action_low, self.action_high)
 
 
 class Critic(nn.Module):
@@ -117,7 +127,7 @@ class Critic(nn.Module):
 
     def forward(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         check_input(actions, (self.action_dim,), f"{type(self).__name__} (actions)")
-        return self.body(torch.cat([self.encode(observations), actions.float()], dim=1)).squeeze(1)
+        return critic_value(self.body, self.encode(observations), actions.float())
 
 
 def pixel_encoder(stack_size: int) -> nn.Sequential:

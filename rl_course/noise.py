@@ -22,7 +22,7 @@ class GaussianNoise:
 class OrnsteinUhlenbeckNoise:
     """Temporally correlated noise, as in DDPG (Lillicrap et al. 2015).
 
-    x <- x + theta (mu - x) dt + sigma sqrt(dt) N(0, 1): a random walk pulled back
+    x <- x + theta (mu - x) dt + sigma sqrt(dt) N(0, 1) (:func:`ou_step`): a random walk pulled back
     to ``mu``, so consecutive actions push in the same direction (momentum for
     physical systems). ``reset()`` at each episode start returns x to ``mu``.
     """
@@ -37,6 +37,11 @@ class OrnsteinUhlenbeckNoise:
         self.state = np.full(self.action_dim, self.mu, dtype=np.float64)
 
     def sample(self) -> np.ndarray:
-        drift = self.theta * (self.mu - self.state) * self.dt
-        self.state = self.state + drift + self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.action_dim)
+        self.state = ou_step(self.state, self.theta, self.mu, self.sigma, self.dt, self.rng)
         return self.state.copy()
+
+
+def ou_step(state: np.ndarray, theta: float, mu: float, sigma: float, dt: float,
+            rng: np.random.Generator) -> np.ndarray:
+    """One Ornstein-Uhlenbeck step: pulled back towards mu, pushed by Gaussian noise scaled by sqrt(dt)."""
+    return state + theta * (mu - state) * dt + sigma * np.sqrt(dt) * rng.normal(size=state.shape)

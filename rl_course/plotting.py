@@ -34,27 +34,30 @@ def smooth(values: np.ndarray, window: int) -> np.ndarray:
     return (cumulative[..., window:] - cumulative[..., :-window]) / window
 
 
-def _draw_curves(ax, curves: Mapping[str, np.ndarray], window: int) -> None:
+def _draw_curves(ax, curves: Mapping[str, np.ndarray], window: int, x_values=None) -> None:
     for label, runs in curves.items():
         runs = np.atleast_2d(runs)
         smoothed = smooth(runs, window)
-        x = np.arange(window, runs.shape[1] + 1)
+        x = np.arange(window, runs.shape[1] + 1) if x_values is None else np.asarray(x_values)[window - 1:]
         line, = ax.plot(x, smoothed.mean(axis=0), label=f"{label} (mean of {len(runs)})" if len(runs) > 1 else label)
         if len(runs) > 1:
             ax.fill_between(x, smoothed.min(axis=0), smoothed.max(axis=0), color=line.get_color(), alpha=0.2)
 
 
-def plot_learning_curves(curves: Mapping[str, np.ndarray], window: int = 100, *, xlabel: str = "episode",
-                         ylabel: str = "return", title: str | None = None, size=(6.4, 3.6)) -> Figure:
-    """One line per entry of ``curves`` (label -> ``(n_seeds, n_episodes)``).
+def plot_learning_curves(curves: Mapping[str, np.ndarray], window: int = 100, *, x_values=None,
+                         xlabel: str = "episode", ylabel: str = "return", title: str | None = None,
+                         size=(6.4, 3.6)) -> Figure:
+    """One line per entry of ``curves`` (label -> ``(n_seeds, n_points)``).
 
-    Each line is the mean over seeds of the ``window``-episode moving average;
+    Each line is the mean over seeds of the ``window``-point moving average;
     the band is the min-max across seeds, so a lucky seed cannot hide.
+    ``x_values``: the x of each point (e.g. environment steps), default 1, 2, ...
     """
     fig = new_figure(size)
     ax = fig.add_subplot()
-    _draw_curves(ax, curves, window)
-    ax.set(xlabel=xlabel, ylabel=f"{ylabel} ({window}-episode average)", title=title)
+    _draw_curves(ax, curves, window, x_values)
+    unit = "episode" if x_values is None else "point"
+    ax.set(xlabel=xlabel, ylabel=f"{ylabel} ({window}-{unit} average)" if window > 1 else ylabel, title=title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     return fig

@@ -54,6 +54,10 @@ def embed_mp4(video: bytes, width: int = 320) -> HTML:
 
 
 def show_episode(env: gym.Env, policy: Callable, seed: int, fps: int = 10, width: int = 320,
-                 max_steps: int | None = None) -> HTML:
-    """Record one seeded episode of ``policy`` and embed it: the notebook's video cell in one call."""
-    return embed_mp4(encode_mp4(record_episode(env, policy, seed, max_steps), fps=fps), width=width)
+                 max_steps: int | None = None, downscale: int = 1) -> HTML:
+    """Record one seeded episode of ``policy`` and embed it: the notebook's video cell in one call.
+
+    ``downscale`` keeps every n-th pixel row and column, for a smaller file.
+    """
+    frames = [frame[::downscale, ::downscale] for frame in record_episode(env, policy, seed, max_steps)]
+    return embed_mp4(encode_mp4(frames, fps=fps), width=width)

@@ -163,3 +163,20 @@ def test_evaluation_is_deterministic_and_restores_training_mode():
 def test_evaluating_during_training_needs_its_own_env():
     with pytest.raises(ValueError, match="eval_env"):
         make_dqn().train(10, eval_every=5, eval_seeds=[0])
+
+
+def test_ddpg_learning_steps_leave_the_targets_to_the_soft_update():
+    from rl_course import ddpg, pretrained
+    env = gym.make("Pendulum-v1")
+    agent = ddpg.build_ddpg_agent(env, pretrained.entry_of("pendulum-ddpg")["hyperparameters"], seed=0)
+    agent.train(300, warmup_steps=300, progress=False)  # fill the buffer with random actions, no learning yet
+    targets = {n: [p.clone() for p in agent.networks[n].parameters()] for n in ("target_actor", "target_critic")}
+    actor_before = [p.clone() for p in agent.actor.parameters()]
+    agent.update_behavior_network()
+    for name, before in targets.items():
+        assert all(torch.equal(a, b) for a, b in zip(before, agent.networks[name].parameters())), name
+    assert not all(torch.equal(a, b) for a, b in zip(actor_before, agent.actor.parameters()))
+    agent.update_target_network()
+    assert not all(torch.equal(a, b) for a, b in zip(targets["target_actor"], agent.target_actor.parameters()))
+    action = agent.decide_agent_actions(env.reset(seed=0)[0], exploring=True)
+    assert action.shape == (1,) and action.dtype == np.float32 and -2 <= action[0] <= 2

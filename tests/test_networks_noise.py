@@ -33,7 +33,7 @@ def test_actor_respects_the_action_box_and_critic_returns_one_value_per_pair():
     low, high = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0])
     actor = Actor(5, low, high, hidden=(16,))
     with torch.no_grad():
-        actor.body[-2].bias.fill_(100.0)  # saturate the tanh: actions at the upper bounds
+        actor.body[-1].bias.fill_(100.0)  # saturate the tanh: actions at the upper bounds
     assert torch.allclose(actor(torch.zeros(2, 5)), torch.tensor([[1.0, 1.0, 1.0]] * 2))
     critic = Critic(5, 3, hidden=(16,))
     assert critic(torch.zeros(7, 5), torch.zeros(7, 3)).shape == (7,)

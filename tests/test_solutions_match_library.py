@@ -9,11 +9,12 @@ import inspect
 
 import pytest
 
-from rl_course import release, tabular
+from rl_course import agents, ddpg, dqn, networks, noise, release, tabular
 from tests.conftest import ROOT, read
 
-# notebook -> the library module holding the reference of each of its TODO functions
-REFERENCES = {"01_qlearning": tabular}
+# notebook -> the library modules holding the reference of each of its TODO functions and its agent classes
+REFERENCES = {"01_qlearning": [tabular], "02_dqn_cartpole": [dqn, agents],
+              "04_ddpg": [ddpg, networks, agents, noise]}
 
 
 def without_docstring(function: ast.FunctionDef) -> list[str]:
@@ -36,18 +37,37 @@ def solved_functions(notebook):
                     yield node
 
 
+def notebook_classes(notebook):
+    for cell in notebook.cells:
+        if cell.cell_type == "code":
+            yield from (node for node in ast.parse(cell.source).body if isinstance(node, ast.ClassDef))
+
+
+def reference_of(stem, name):
+    for module in REFERENCES[stem]:
+        if hasattr(module, name):
+            return module, ast.parse(inspect.getsource(getattr(module, name))).body[0]
+    raise AssertionError(f"{stem}: {name} has no reference in {[m.__name__ for m in REFERENCES[stem]]}")
+
+
 @pytest.mark.parametrize("stem", sorted(REFERENCES))
 def test_every_solution_equals_its_reference(stem):
-    module = REFERENCES[stem]
     functions = list(solved_functions(read(ROOT / "notebooks" / f"{stem}.ipynb")))
     assert functions
     for function in functions:
-        reference = getattr(module, function.name, None)
-        assert reference is not None, f"{stem}: {function.name} has no reference in {module.__name__}"
-        library = ast.parse(inspect.getsource(reference)).body[0]
+        module, library = reference_of(stem, function.name)
         assert parameters(function) == parameters(library), f"{function.name}: signatures differ"
         assert without_docstring(function) == without_docstring(library), (
             f"{stem}: the solution of {function.name} differs from {module.__name__}.{function.name}")
+
+
+@pytest.mark.parametrize("stem", sorted(REFERENCES))
+def test_agent_classes_in_notebooks_equal_the_library_ones(stem):
+    """The benchmarks and shipped runs train the library's class; the notebook shows the same code."""
+    for cls in notebook_classes(read(ROOT / "notebooks" / f"{stem}.ipynb")):
+        module, library = reference_of(stem, cls.name)
+        assert [ast.dump(b) for b in cls.bases] == [ast.dump(b) for b in library.bases]
+        assert without_docstring(cls) == without_docstring(library), f"{stem}: class {cls.name} differs from {module.__name__}"
 
 
 def test_every_notebook_with_todos_has_references():

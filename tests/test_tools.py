@@ -135,9 +135,18 @@ def test_atomic_write_leaves_the_old_file_when_writing_fails(tmp_path):
 def test_every_registry_entry_loads_and_says_how_it_was_made():
     for name, entry in pretrained.registry().items():
         shipped = pretrained.load(name)
-        assert shipped.curves.shape == (len(entry["seeds"]), entry["episodes"])
+        points = entry["episodes"] if entry["algorithm"] == "q_learning" else entry["steps"] // entry["eval_every"]
+        assert shipped.curves.shape == (len(entry["seeds"]), points)
         assert entry["command"] == f"python -m rl_course.pretrained train {name}"
         assert entry["wall_time_s"] > 0 and entry["hardware"]
+        assert shipped.policy()(shipped.make_env().reset(seed=0)[0]) in range(shipped.make_env().action_space.n)
+
+
+def test_a_shipped_q_network_of_another_shape_is_refused(monkeypatch):
+    entry = dict(pretrained.entry_of("cartpole-dqn"), network={"obs_dim": 4, "n_actions": 2, "hidden": [64]})
+    monkeypatch.setattr(pretrained, "entry_of", lambda name: entry)
+    with pytest.raises(ValueError, match=r"does not fit the registry's network[\s\S]*size mismatch"):
+        pretrained.load("cartpole-dqn").policy()
 
 
 def test_evaluate_command_prints_a_table_and_a_json_last_line():
@@ -154,3 +163,24 @@ def test_unknown_entry_is_a_clear_error():
     done = subprocess.run([sys.executable, "-m", "rl_course.pretrained", "evaluate", "pong"],
                           capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 2 and "no pretrained entry 'pong'; known:" in done.stderr
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_reward_wrappers_pass_the_checker_and_penalise_only_termination():
+    from rl_course.envs import CartPoleShapedReward, FailurePenalty
+    for wrapper in (FailurePenalty, CartPoleShapedReward):
+        check_env(wrapper(gym.make("CartPole-v1").unwrapped), skip_render_check=True)
+    for wrapper in (FailurePenalty, CartPoleShapedReward):
+        env = wrapper(gym.make("CartPole-v1", max_episode_steps=5))
+        env.reset(seed=0)
+        rewards = [env.step(0)[1] for _ in range(5)]  # truncated at step 5, still upright: no penalty
+        assert min(rewards) >= 0
+        env.reset(seed=0)
+        while True:
+            _, reward, terminated, truncated, _ = env.step(0)  # pushing left topples the pole
+            if terminated:
+                assert reward == -1.0
+                break
+    shaped = CartPoleShapedReward(gym.make("CartPole-v1"))
+    shaped.reset(seed=0)
+    assert 0.8 < shaped.step(1)[1] <= 1.0  # near the centre, nearly upright

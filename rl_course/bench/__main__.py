@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = {"buffers": "rl_course.bench.buffers"}
+BENCHMARKS = {"buffers": "rl_course.bench.buffers", "cartpole": "rl_course.bench.cartpole"}
 
 
 def main(argv: list[str] | None = None) -> None:

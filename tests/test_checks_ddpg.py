@@ -1,0 +1,115 @@
+"""Each notebook-04 check passes the right solution and names each typical mistake."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from rl_course import agents, check, ddpg, networks, noise
+
+
+def caught(check_function, solution, phrase):
+    with pytest.raises(AssertionError) as error:
+        check_function(solution)
+    assert phrase in str(error.value), f"expected {phrase!r} in: {error.value}"
+
+
+@pytest.mark.parametrize("check_function, solution", [
+    (check.squash_to_bounds, networks.squash_to_bounds), (check.critic_value, networks.critic_value),
+    (check.ddpg_target, ddpg.ddpg_target), (check.actor_loss, ddpg.actor_loss),
+    (check.soft_update, agents.soft_update), (check.ou_step, noise.ou_step),
+])
+def test_each_check_accepts_the_solution(check_function, solution, capsys):
+    check_function(solution)
+    assert capsys.readouterr().out.startswith("✔ ")
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (lambda raw, low, high: low + (raw + 1) * (high - low) / 2, "outside the bounds"),
+    (lambda raw, low, high: torch.clamp(raw, low, high), "clamping has zero gradient"),
+    (lambda raw, low, high: torch.tanh(raw) * high, "scales tanh by high only"),
+    (lambda raw, low, high: networks.squash_to_bounds(raw, low, high).detach(), "carry no gradient"),
+])
+def test_squash_to_bounds_names_the_mistake(mistake, phrase):
+    caught(check.squash_to_bounds, mistake, phrase)
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (lambda body, obs, act: body(torch.cat([obs, act], dim=1)), "shape (6,)"),
+    (lambda body, obs, act: body(torch.cat([act, obs], dim=1)).squeeze(1), "puts the action before the state"),
+])
+def test_critic_value_names_the_mistake(mistake, phrase):
+    caught(check.critic_value, mistake, phrase)
+
+
+def target_with(mask=lambda b: 1 - b.terminated, action=None, no_grad=True):
+    def ddpg_target(batch, target_actor, target_critic, gamma):
+        with torch.set_grad_enabled(not no_grad):
+            a = batch.actions if action == "stored" else target_actor(batch.next_observations)
+            return batch.rewards + gamma * mask(batch) * target_critic(batch.next_observations, a)
+    return ddpg_target
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (target_with(mask=lambda b: 1), "bootstraps from terminal states"),
+    (target_with(mask=lambda b: 1 - torch.clamp(b.terminated + b.truncated, max=1)), "stops bootstrapping at truncation"),
+    (target_with(action="stored"), "uses the stored action"),
+    (target_with(no_grad=False), "carries a gradient"),
+])
+def test_ddpg_target_names_the_mistake(mistake, phrase):
+    caught(check.ddpg_target, mistake, phrase)
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (lambda actor, critic, obs: critic(obs, actor(obs)).mean(), "wrong sign"),
+    (lambda actor, critic, obs: -critic(obs, actor(obs)).sum(), "sums over the batch"),
+    (lambda actor, critic, obs: -critic(obs, actor(obs).detach()).mean(), "no gradient reaches the actor"),
+    (lambda actor, critic, obs: -critic(obs, actor(obs)), "scalar tensor"),
+])
+def test_actor_loss_names_the_mistake(mistake, phrase):
+    caught(check.actor_loss, mistake, phrase)
+
+
+def tau_reversed(target, source, tau):
+    agents.soft_update(target, source, 1 - tau)
+
+
+def updates_source(target, source, tau):
+    agents.soft_update(source, target, tau)
+
+
+def hard(target, source, tau):
+    target.load_state_dict(source.state_dict())
+
+
+def returns_new(target, source, tau):
+    new = copy.deepcopy(target)
+    agents.soft_update(new, source, tau)
+    return new
+
+
+def with_gradients(target, source, tau):
+    for t, s in zip(target.parameters(), source.parameters()):
+        t.requires_grad_(True)
+        t.data = tau * s.data + (1 - tau) * t.data
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (tau_reversed, "tau the wrong way round"), (updates_source, "changed the source"),
+    (hard, "a hard update"), (returns_new, "in place"), (with_gradients, "require gradients"),
+])
+def test_soft_update_names_the_mistake(mistake, phrase):
+    caught(check.soft_update, mistake, phrase)
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (lambda x, theta, mu, sigma, dt, rng: x + theta * (mu - x) * dt + sigma * rng.normal(size=x.shape), "sqrt(dt)"),
+    (lambda x, theta, mu, sigma, dt, rng: x + theta * (mu - x) * dt + sigma * dt * rng.normal(size=x.shape),
+     "scales the noise by dt"),
+    (lambda x, theta, mu, sigma, dt, rng: x - theta * (mu - x) * dt + sigma * np.sqrt(dt) * rng.normal(size=x.shape),
+     "pushes away from mu"),
+    (lambda x, theta, mu, sigma, dt, rng: x + sigma * np.sqrt(dt) * rng.normal(size=x.shape), "forgets the drift"),
+])
+def test_ou_step_names_the_mistake(mistake, phrase):
+    caught(check.ou_step, mistake, phrase)

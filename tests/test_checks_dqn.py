@@ -1,0 +1,200 @@
+"""Each notebook-02 check passes the right solution and names each typical mistake."""
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from rl_course import agents, check, dqn
+
+
+def caught(check_function, solution, *phrases):
+    with pytest.raises(AssertionError) as error:
+        check_function(solution)
+    for phrase in phrases:
+        assert phrase in str(error.value), f"expected {phrase!r} in: {error.value}"
+
+
+# ----------------------------------------------------------------- acting
+def test_epsilon_greedy_action_accepts_the_solution(capsys):
+    check.epsilon_greedy_action(dqn.epsilon_greedy_action)
+    assert capsys.readouterr().out.startswith("✔ epsilon_greedy_action")
+
+
+def with_grad(q_net, observation, epsilon, rng):
+    if rng.random() < epsilon:
+        return int(rng.integers(q_net.n_actions))
+    return int(q_net(torch.as_tensor(observation).unsqueeze(0)).argmax())
+
+
+def returns_tensor(q_net, observation, epsilon, rng):
+    with torch.no_grad():
+        return q_net(torch.as_tensor(observation).unsqueeze(0)).argmax()
+
+
+def argmin(q_net, observation, epsilon, rng):
+    with torch.no_grad():
+        return int(q_net(torch.as_tensor(observation).unsqueeze(0)).argmin())
+
+
+def reversed_epsilon(q_net, observation, epsilon, rng):
+    return dqn.epsilon_greedy_action(q_net, observation, 1 - epsilon, rng)
+
+
+def torch_random(q_net, observation, epsilon, rng):
+    if torch.rand(1).item() < epsilon:
+        return int(torch.randint(q_net.n_actions, (1,)))
+    return dqn.epsilon_greedy_action(q_net, observation, 0.0, rng)
+
+
+def no_batch_dimension(q_net, observation, epsilon, rng):
+    with torch.no_grad():
+        return int(q_net(torch.as_tensor(observation)).argmax())
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (with_grad, "torch.no_grad()"),
+    (returns_tensor, "as a Python int"),
+    (argmin, "smallest Q-value"),
+    (reversed_epsilon, "comparison with epsilon is reversed"),
+    (torch_random, "from the rng argument"),
+    (no_batch_dimension, "add the batch dimension"),
+])
+def test_epsilon_greedy_action_names_the_mistake(mistake, phrase):
+    caught(check.epsilon_greedy_action, mistake, phrase)
+
+
+# ----------------------------------------------------------------- targets
+def target_from(next_value, mask):
+    def target(batch, target_q_net, gamma):
+        with torch.no_grad():
+            return batch.rewards + gamma * mask(batch) * next_value(target_q_net(batch.next_observations))
+    return target
+
+
+best = lambda q: q.max(dim=1).values
+continuing = lambda b: 1 - b.terminated
+
+
+def test_td_target_accepts_the_solution(capsys):
+    check.td_target(dqn.td_target)
+    assert "✔ td_target" in capsys.readouterr().out
+
+
+def with_gradient(batch, target_q_net, gamma):
+    return batch.rewards + gamma * (1 - batch.terminated) * target_q_net(batch.next_observations).max(dim=1).values
+
+
+def keeps_dimension(batch, target_q_net, gamma):
+    return dqn.td_target(batch, target_q_net, gamma).unsqueeze(1)
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (target_from(best, lambda b: 1), "bootstraps from terminal states"),
+    (target_from(best, lambda b: 1 - torch.clamp(b.terminated + b.truncated, max=1)), "stops bootstrapping at truncation"),
+    (target_from(best, lambda b: 1 - b.truncated), "masks with truncated instead of terminated"),
+    (target_from(best, lambda b: b.terminated), "the mask is reversed"),
+    (target_from(lambda q: q.mean(dim=1), continuing), "uses the mean"),
+    (target_from(lambda q: q.min(dim=1).values, continuing), "uses the min"),
+    (lambda b, net, gamma: dqn.td_target(b, net, 1.0), "drops the discount"),
+    (with_gradient, "carries a gradient"),
+    (keeps_dimension, "must have shape (12,)"),
+])
+def test_td_target_names_the_mistake(mistake, phrase):
+    caught(check.td_target, mistake, phrase)
+
+
+def test_double_dqn_target_accepts_the_solution(capsys):
+    check.double_dqn_target(dqn.double_dqn_target)
+    assert "✔ double_dqn_target" in capsys.readouterr().out
+
+
+def double_from(chooser, valuer, mask=continuing):
+    def target(batch, q_net, target_q_net, gamma):
+        with torch.no_grad():
+            nets = {"online": q_net, "target": target_q_net}
+            a = nets[chooser](batch.next_observations).argmax(dim=1, keepdim=True)
+            value = nets[valuer](batch.next_observations).gather(1, a).squeeze(1)
+            return batch.rewards + gamma * mask(batch) * value
+    return target
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (double_from("target", "target"), "plain DQN target"),
+    (double_from("online", "online"), "both chooses and values"),
+    (double_from("target", "online"), "networks are swapped"),
+    (double_from("online", "target", mask=lambda b: 1), "bootstraps from terminal states"),
+    (double_from("online", "target", mask=lambda b: 1 - torch.clamp(b.terminated + b.truncated, max=1)),
+     "stops bootstrapping at truncation"),
+])
+def test_double_dqn_target_names_the_mistake(mistake, phrase):
+    caught(check.double_dqn_target, mistake, phrase)
+
+
+# ----------------------------------------------------------------- update step
+def update(*, zero_grad=True, clip=True, gather=True, loss_fn=F.smooth_l1_loss, item=True, step=True):
+    def dqn_update(q_net, optimizer, batch, targets, max_grad_norm):
+        all_q = q_net(batch.observations)
+        q = all_q.gather(1, batch.actions.unsqueeze(1)).squeeze(1) if gather else all_q.max(dim=1).values
+        loss = loss_fn(q, targets)
+        if zero_grad:
+            optimizer.zero_grad()
+        loss.backward()
+        if clip:
+            nn.utils.clip_grad_norm_(q_net.parameters(), max_grad_norm)
+        if step:
+            optimizer.step()
+        return loss.item() if item else loss
+    return dqn_update
+
+
+def test_dqn_update_accepts_huber_or_squared_error(capsys):
+    check.dqn_update(dqn.dqn_update)
+    check.dqn_update(update(loss_fn=F.mse_loss))
+    assert capsys.readouterr().out.count("✔ dqn_update") == 2
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (update(zero_grad=False), "forgets optimizer.zero_grad()"),
+    (update(clip=False), "does not clip the gradient norm"),
+    (update(gather=False), "of the action taken"),
+    (update(item=False), "loss.item()"),
+    (update(step=False), "did not change"),
+])
+def test_dqn_update_names_the_mistake(mistake, phrase):
+    caught(check.dqn_update, mistake, phrase)
+
+
+# ----------------------------------------------------------------- target sync
+def test_hard_update_accepts_the_solution(capsys):
+    check.hard_update(agents.hard_update)
+    assert "✔ hard_update" in capsys.readouterr().out
+
+
+def reversed_copy(target, source):
+    source.load_state_dict(target.state_dict())
+
+
+def shares_tensors(target, source):
+    for t, s in zip(target.parameters(), source.parameters()):
+        t.data = s.data
+
+
+def returns_copy(target, source):
+    import copy
+    return copy.deepcopy(source)
+
+
+def soft(target, source):
+    agents.soft_update(target, source, 0.5)
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (reversed_copy, "changed the source"),
+    (shares_tensors, "shares its tensors"),
+    (returns_copy, "in place"),
+    (soft, "differs from the source"),
+])
+def test_hard_update_names_the_mistake(mistake, phrase):
+    caught(check.hard_update, mistake, phrase)
