@@ -10,6 +10,17 @@ episode the stack is filled with copies of the reset frame, the rule
 from __future__ import annotations
 
 import numpy as np
+import torch
+
+
+def initial_frame_stack(frame: torch.Tensor, stack_size: int) -> torch.Tensor:
+    """The stack at an episode's start: ``stack_size`` copies of the reset frame ``(H, W)`` -> ``(1, k, H, W)``."""
+    return torch.stack(stack_size * [frame]).unsqueeze(0)
+
+
+def next_frame_stack(stack: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
+    """Drop the oldest frame, append the newest: ``(1, k, H, W)``, ``(H, W)`` -> a new ``(1, k, H, W)``."""
+    return torch.cat([stack[:, 1:], frame.unsqueeze(0).unsqueeze(0)], dim=1)
 
 
 class FrameStack:
@@ -22,8 +33,7 @@ class FrameStack:
         self.frames: np.ndarray | None = None
 
     def reset(self, frame: np.ndarray) -> np.ndarray:
-        frame = np.asarray(frame)
-        self.frames = np.repeat(frame[None], self.stack_size, axis=0)
+        self.frames = initial_frame_stack(torch.as_tensor(np.asarray(frame)), self.stack_size)[0].numpy()
         return self.frames.copy()
 
     def step(self, frame: np.ndarray) -> np.ndarray:
@@ -32,5 +42,5 @@ class FrameStack:
         frame = np.asarray(frame)
         if frame.shape != self.frames.shape[1:]:
             raise ValueError(f"frames must have shape {self.frames.shape[1:]}, got {frame.shape}")
-        self.frames = np.concatenate([self.frames[1:], frame[None]])
+        self.frames = next_frame_stack(torch.from_numpy(self.frames).unsqueeze(0), torch.as_tensor(frame))[0].numpy()
         return self.frames.copy()

@@ -7,12 +7,8 @@ import pytest
 import torch
 
 from rl_course import agents, check, ddpg, networks, noise
+from tests.conftest import caught
 
-
-def caught(check_function, solution, phrase):
-    with pytest.raises(AssertionError) as error:
-        check_function(solution)
-    assert phrase in str(error.value), f"expected {phrase!r} in: {error.value}"
 
 
 @pytest.mark.parametrize("check_function, solution", [

@@ -7,13 +7,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from rl_course import agents, check, dqn
+from tests.conftest import caught
 
-
-def caught(check_function, solution, *phrases):
-    with pytest.raises(AssertionError) as error:
-        check_function(solution)
-    for phrase in phrases:
-        assert phrase in str(error.value), f"expected {phrase!r} in: {error.value}"
 
 
 # ----------------------------------------------------------------- acting

@@ -5,13 +5,8 @@ import numpy as np
 import pytest
 
 from rl_course import check, tabular
+from tests.conftest import caught
 
-
-def caught(check_function, solution, *phrases):
-    with pytest.raises(AssertionError) as error:
-        check_function(solution)
-    for phrase in phrases:
-        assert phrase in str(error.value), f"expected {phrase!r} in: {error.value}"
 
 
 # ----------------------------------------------------------------- epsilon-greedy

@@ -139,7 +139,8 @@ def test_every_registry_entry_loads_and_says_how_it_was_made():
         assert shipped.curves.shape == (len(entry["seeds"]), points)
         assert entry["command"] == f"python -m rl_course.pretrained train {name}"
         assert entry["wall_time_s"] > 0 and entry["hardware"]
-        assert shipped.policy()(shipped.make_env().reset(seed=0)[0]) in range(shipped.make_env().action_space.n)
+        env = shipped.make_env()
+        assert env.action_space.contains(shipped.policy()(env.reset(seed=0)[0]))
 
 
 def test_a_shipped_q_network_of_another_shape_is_refused(monkeypatch):

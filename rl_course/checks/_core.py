@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+import torch
 
 
 def run_student(function: Callable, *args, **kwargs):
@@ -34,6 +35,8 @@ def run_student(function: Callable, *args, **kwargs):
 def _short(value) -> str:
     if isinstance(value, np.ndarray):
         return f"array(shape={value.shape})"
+    if isinstance(value, torch.Tensor):
+        return f"tensor(shape={tuple(value.shape)}, dtype={value.dtype})"
     if isinstance(value, float):
         return repr(round(value, 4))
     text = repr(value)

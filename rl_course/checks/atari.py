@@ -1,0 +1,111 @@
+"""Checks for notebook 03: the frame stack of the DQN handout and the Nature DQN network."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from rl_course.checks._core import passed, run_student
+from rl_course.envs import make_atari
+
+STACK = 4
+
+
+def _pong_frames(seed: int, steps: int):
+    """Frames of a seeded random Pong rollout, and gymnasium's own 4-frame stacks of the same rollout."""
+    single, stacked = make_atari("ALE/Pong-v5"), make_atari("ALE/Pong-v5", stack_size=STACK)
+    rng = np.random.default_rng(seed)
+    frames, stacks = [single.reset(seed=seed)[0]], [stacked.reset(seed=seed)[0]]
+    for _ in range(steps):
+        action = int(rng.integers(single.action_space.n))
+        frames.append(single.step(action)[0])
+        stacks.append(stacked.step(action)[0])
+    return frames, stacks
+
+
+def frame_stack(initial_frame_stack, next_frame_stack, seed: int = 0) -> None:
+    """Check ``initial_frame_stack(frame, k)`` and ``next_frame_stack(stack, frame)`` against gymnasium's
+    ``FrameStackObservation`` on real Pong frames."""
+    name = "frame_stack"
+    frames, expected = _pong_frames(seed, 12)
+    stack = run_student(initial_frame_stack, torch.from_numpy(frames[0]), STACK)
+    if not isinstance(stack, torch.Tensor) or tuple(stack.shape) != (1, STACK, 84, 84):
+        shape = tuple(stack.shape) if isinstance(stack, torch.Tensor) else type(stack).__name__
+        raise AssertionError(f"{name}: initial_frame_stack must return a tensor of shape (1, 4, 84, 84), got {shape}")
+    if not np.array_equal(stack[0].numpy(), expected[0]):
+        raise AssertionError(f"{name}: at reset every slot of the stack holds the reset frame")
+    for t, frame in enumerate(frames[1:], start=1):
+        previous = stack.clone()
+        new = run_student(next_frame_stack, stack, torch.from_numpy(frame))
+        if not isinstance(new, torch.Tensor) or tuple(new.shape) != (1, STACK, 84, 84):
+            shape = tuple(new.shape) if isinstance(new, torch.Tensor) else type(new).__name__
+            raise AssertionError(f"{name}: next_frame_stack must return shape (1, 4, 84, 84), got {shape}; "
+                                 "concatenate along dim=1, the frame axis")
+        if not torch.equal(stack, previous):
+            raise AssertionError(f"{name}: next_frame_stack changed the previous stack in place; the replay "
+                                 "memory still holds it as the observation, so build a new tensor")
+        got, want = new[0].numpy(), expected[t]
+        if not np.array_equal(got, want):
+            if np.array_equal(got[0], frame) and np.array_equal(got[1:], expected[t - 1][:-1]):
+                raise AssertionError(f"{name}: the newest frame is put first; it goes last (index -1), the "
+                                     "oldest drops out at index 0")
+            if np.array_equal(got[:-1], expected[t - 1][:-1]):
+                raise AssertionError(f"{name}: it keeps the first k-1 frames and overwrites the newest; drop the "
+                                     "oldest (stack[:, 1:]) and append the new frame")
+            raise AssertionError(f"{name}: after step {t} the stack differs from gymnasium's FrameStackObservation")
+        stack = new
+    passed(name, "the same stacks as gymnasium's FrameStackObservation on 12 Pong steps")
+
+
+EXPECTED_SHAPES = [("Conv2d", (32, 20, 20), "32 filters of 8x8, stride 4"),
+                   ("Conv2d", (64, 9, 9), "64 filters of 4x4, stride 2"),
+                   ("Conv2d", (64, 7, 7), "64 filters of 3x3, stride 1"),
+                   ("Linear", (512,), "3136 -> 512, after flattening 64 x 7 x 7"),
+                   ("Linear", (6,), "512 -> n_actions")]
+
+
+def nature_cnn(network_class, seed: int = 0) -> None:
+    """Check a ``network_class(n_actions)``: the Nature DQN layers, their output shapes, uint8 scaling."""
+    name = "NatureCNN"
+    torch.manual_seed(seed)
+    network = run_student(network_class, 6)
+    layers = [(n, m) for n, m in network.named_modules() if isinstance(m, (nn.Conv2d, nn.Linear))]
+    kinds = [type(m).__name__ for _, m in layers]
+    if kinds != [kind for kind, _, _ in EXPECTED_SHAPES]:
+        raise AssertionError(f"{name}: expected three Conv2d then two Linear layers (Mnih et al. 2015), "
+                             f"found {kinds}")
+    outputs = {}
+    hooks = [m.register_forward_hook(lambda module, args, out, n=n: outputs.__setitem__(n, tuple(out.shape[1:])))
+             for n, m in layers]
+    frames = torch.randint(0, 256, (2, STACK, 84, 84), dtype=torch.uint8, generator=torch.Generator().manual_seed(seed))
+    try:
+        q_values = run_student(network, frames)
+    finally:
+        for hook in hooks:
+            hook.remove()
+    for (layer_name, _), (kind, shape, what) in zip(layers, EXPECTED_SHAPES):
+        got = outputs.get(layer_name)
+        if got != shape:
+            raise AssertionError(f"{name}: layer {layer_name!r} ({kind}) outputs {got}, expected {shape}: {what}")
+    if not isinstance(q_values, torch.Tensor) or tuple(q_values.shape) != (2, 6):
+        raise AssertionError(f"{name}: the network must return (batch, n_actions) = (2, 6)")
+    first_input = {}
+    hook = layers[0][1].register_forward_pre_hook(lambda module, args: first_input.__setitem__("x", args[0]))
+    with torch.no_grad():
+        network(frames)
+    hook.remove()
+    if not first_input["x"].is_floating_point() or first_input["x"].max() > 1.0:
+        raise AssertionError(f"{name}: uint8 frames must be scaled to [0, 1] inside the network (frames / 255), so "
+                             "the replay memory can keep them as uint8")
+    n_parameters = sum(p.numel() for p in network.parameters())
+    nature = (4 * 32 * 8 * 8 + 32) + (32 * 64 * 4 * 4 + 64) + (64 * 64 * 3 * 3 + 64) + (3136 * 512 + 512) + (512 * 6 + 6)
+    if n_parameters != nature:
+        raise AssertionError(f"{name}: {n_parameters:,} parameters; the Nature network for 6 actions has {nature:,}")
+    with torch.no_grad():
+        a, b = (torch.randint(0, 128, (2, STACK, 84, 84), dtype=torch.uint8) for _ in range(2))
+        linear_guess = network(a) + network(b) - network(torch.zeros_like(a))
+        if torch.allclose(network(a + b), linear_guess, atol=1e-4):
+            raise AssertionError(f"{name}: the network is linear; put a ReLU after each convolution and after "
+                                 "the 512-unit layer")
+    passed(name, "32x8s4, 64x4s2, 64x3s1, 3136 -> 512 -> n_actions, uint8 scaled inside")
