@@ -10,7 +10,7 @@ import torch
 
 from rl_course import ddpg, networks, noise
 from rl_course.checks._core import close, expect, passed, run_student
-from rl_course.checks.dqn import _batch, _target_mistakes
+from rl_course.checks.dqn import make_batch, masking_mistakes
 
 
 def squash_to_bounds(student, seed: int = 0) -> None:
@@ -64,7 +64,7 @@ def _actor_critic(seed: int, obs_dim: int = 4, action_dim: int = 2):
 def ddpg_target(student, seed: int = 0) -> None:
     """Check ``ddpg_target(batch, target_actor, target_critic, gamma) -> (batch,)``."""
     name = "ddpg_target"
-    batch = _batch(seed, 12)
+    batch = make_batch(seed, 12)
     batch = type(batch)(**{**vars(batch), "actions": torch.randn(12, 2)})
     target_actor, target_critic = _actor_critic(seed + 1)
     for p in list(target_actor.parameters()) + list(target_critic.parameters()):
@@ -74,7 +74,7 @@ def ddpg_target(student, seed: int = 0) -> None:
     with torch.no_grad():
         next_q = target_critic(batch.next_observations, target_actor(batch.next_observations))
         stored = target_critic(batch.next_observations, batch.actions)
-    mistakes = {message: wrong.numpy() for message, wrong in _target_mistakes(batch, next_q, gamma).items()}
+    mistakes = {message: wrong.numpy() for message, wrong in masking_mistakes(batch, next_q, gamma).items()}
     mistakes["uses the stored action a; the target values the target actor's action mu'(s') in s'"] = (
         batch.rewards + gamma * (1 - batch.terminated) * stored).numpy()
     if not isinstance(got, torch.Tensor) or got.shape != (12,):

@@ -28,7 +28,7 @@ def _q_net(seed: int, obs_dim: int = 4, n_actions: int = 3, cls=QNetwork) -> nn.
     return cls(obs_dim, n_actions, hidden=(16,))
 
 
-def _batch(seed: int, size: int = 12, obs_dim: int = 4, n_actions: int = 3) -> Batch:
+def make_batch(seed: int, size: int = 12, obs_dim: int = 4, n_actions: int = 3) -> Batch:
     """A batch with every case: plain steps, terminations, truncations, and both at once."""
     generator = torch.Generator().manual_seed(seed)
     terminated = torch.tensor([0, 1, 0, 0, 1, 0] * (size // 6) + [0] * (size % 6), dtype=torch.float32)
@@ -91,7 +91,7 @@ def _argmin(q_net, observations) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- targets
-def _target_mistakes(batch, next_values, gamma):
+def masking_mistakes(batch, next_values, gamma):
     """The targets that the classic masking and discount mistakes produce, given the next-state values."""
     r, done, cut = batch.rewards, batch.terminated, batch.truncated
     return {
@@ -123,10 +123,10 @@ def td_target(student, seed: int = 0) -> None:
     """Check ``td_target(batch, target_q_net, gamma) -> (batch,)``."""
     name = "td_target"
     for size in (12, 1):
-        batch, target_q_net, gamma = _batch(seed, size), _q_net(seed + 1), 0.9
+        batch, target_q_net, gamma = make_batch(seed, size), _q_net(seed + 1), 0.9
         with torch.no_grad():
             next_q = target_q_net(batch.next_observations)
-        mistakes = _target_mistakes(batch, next_q.max(dim=1).values, gamma)
+        mistakes = masking_mistakes(batch, next_q.max(dim=1).values, gamma)
         mistakes["uses the mean over next actions; DQN takes the max"] = (
             batch.rewards + gamma * (1 - batch.terminated) * next_q.mean(dim=1))
         mistakes["uses the min over next actions; DQN takes the max"] = (
@@ -139,11 +139,11 @@ def td_target(student, seed: int = 0) -> None:
 def double_dqn_target(student, seed: int = 0) -> None:
     """Check ``double_dqn_target(batch, q_net, target_q_net, gamma) -> (batch,)``."""
     name = "double_dqn_target"
-    batch, q_net, target_q_net, gamma = _batch(seed, 30), _q_net(seed + 1), _q_net(seed + 2), 0.9
+    batch, q_net, target_q_net, gamma = make_batch(seed, 30), _q_net(seed + 1), _q_net(seed + 2), 0.9
     with torch.no_grad():
         online, target = q_net(batch.next_observations), target_q_net(batch.next_observations)
     chosen = target.gather(1, online.argmax(dim=1, keepdim=True)).squeeze(1)
-    mistakes = _target_mistakes(batch, chosen, gamma)
+    mistakes = masking_mistakes(batch, chosen, gamma)
     future = lambda values: batch.rewards + gamma * (1 - batch.terminated) * values
     mistakes.update({
         "this is the plain DQN target (max of the target network); let the online network choose a'":
@@ -180,7 +180,7 @@ def _one_step(q_net, batch, targets, max_grad_norm, *, loss_fn=F.smooth_l1_loss,
 def dqn_update(student, seed: int = 0) -> None:
     """Check ``dqn_update(q_net, optimizer, batch, targets, max_grad_norm) -> float``."""
     name = "dqn_update"
-    q_net, batch = _q_net(seed), _batch(seed + 5, 32)
+    q_net, batch = _q_net(seed), make_batch(seed + 5, 32)
     targets = 50 * torch.randn(32, generator=torch.Generator().manual_seed(seed))  # large errors: clipping matters
     max_grad_norm = 0.01  # small enough that clipping changes every step
     huber, huber_loss = _one_step(q_net, batch, targets, max_grad_norm)

@@ -163,6 +163,8 @@ def train(name: str) -> dict:
     entry = entry_of(name)
     if entry["algorithm"] not in TRAINERS:
         raise ValueError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
+    # one torch thread: faster for these small networks, and the same reductions, so the same weights, every time
+    torch.set_num_threads(1)
     start = time.perf_counter()
     arrays = TRAINERS[entry["algorithm"]](entry)
     entry["wall_time_s"] = round(time.perf_counter() - start, 1)
