@@ -1,6 +1,5 @@
 """Each notebook-02 check passes the right solution and names each typical mistake."""
 
-import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
