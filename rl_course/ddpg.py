@@ -15,7 +15,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from rl_course.agents import DDPGBaseAgent, soft_update
-from rl_course.buffers import Batch
+from rl_course.buffers import Batch, ReplayBuffer
+from rl_course.networks import Actor, Critic
+from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
 
 def ddpg_target(batch: Batch, target_actor: nn.Module, target_critic: nn.Module, gamma: float) -> torch.Tensor:
@@ -64,10 +66,6 @@ def build_ddpg_agent(env, hyperparameters: dict, seed: int, device="cpu", metric
     ``hyperparameters``: hidden, lr_actor, lr_critic, batch_size, buffer_size, gamma, tau,
     noise ("gaussian" or "ou") and noise_sigma (in action units).
     """
-    from rl_course.buffers import ReplayBuffer
-    from rl_course.networks import Actor, Critic
-    from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
-
     h = hyperparameters
     obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
     torch.manual_seed(seed)

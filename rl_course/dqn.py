@@ -15,7 +15,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from rl_course.agents import DQNBaseAgent, hard_update
-from rl_course.buffers import Batch
+from rl_course.buffers import Batch, ReplayBuffer
+from rl_course.networks import QNetwork
+from rl_course.tabular import linear_epsilon
 
 
 def epsilon_greedy_action(q_net: nn.Module, observation: np.ndarray, epsilon: float,
@@ -89,10 +91,6 @@ def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, dev
     ``hyperparameters``: hidden, lr, batch_size, buffer_size, gamma, target_update_every,
     epsilon_start, epsilon_end, decay_fraction (of ``total_steps``), double, max_grad_norm.
     """
-    from rl_course.buffers import ReplayBuffer
-    from rl_course.networks import QNetwork
-    from rl_course.tabular import linear_epsilon
-
     h = hyperparameters
     torch.manual_seed(seed)
     q_net = QNetwork(env.observation_space.shape[0], env.action_space.n, tuple(h["hidden"]))

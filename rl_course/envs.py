@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import cv2
 import gymnasium as gym
 import numpy as np
 
@@ -80,8 +81,6 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.observation_space = gym.spaces.Box(0, 255, (84, 84), dtype=np.uint8)
 
     def frame(self, rgb: np.ndarray) -> np.ndarray:
-        import cv2
-
         gray = cv2.cvtColor(rgb[: -self.DASHBOARD_ROWS], cv2.COLOR_RGB2GRAY)
         return cv2.resize(gray, (84, 84), interpolation=cv2.INTER_AREA)
 

@@ -135,7 +135,15 @@ def pixel_encoder(stack_size: int) -> nn.Sequential:
     return NatureCNN(1, stack_size).features
 
 
-class PixelActor(Actor):
+class PixelInput:
+    """For the pixel actor and critic: frames go through the Nature CNN's convolutions before the MLP."""
+
+    def encode(self, frames: torch.Tensor) -> torch.Tensor:
+        check_input(frames, self.input_shape, type(self).__name__)
+        return self.encoder(frames_to_unit_range(frames))
+
+
+class PixelActor(PixelInput, Actor):
     """``Actor`` on frames: ``(batch, k, 84, 84)`` uint8 -> actions ``(batch, action_dim)``."""
 
     def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(512,)):
@@ -143,19 +151,11 @@ class PixelActor(Actor):
         self.input_shape = (stack_size, 84, 84)
         self.encoder = pixel_encoder(stack_size)
 
-    def encode(self, frames: torch.Tensor) -> torch.Tensor:
-        check_input(frames, self.input_shape, type(self).__name__)
-        return self.encoder(frames_to_unit_range(frames))
 
-
-class PixelCritic(Critic):
+class PixelCritic(PixelInput, Critic):
     """``Critic`` on frames: ``(batch, k, 84, 84)`` uint8 and ``(batch, action_dim)`` -> ``(batch,)``."""
 
     def __init__(self, action_dim: int, stack_size: int = 4, hidden=(512,)):
         super().__init__(3136, action_dim, hidden)
         self.input_shape = (stack_size, 84, 84)
         self.encoder = pixel_encoder(stack_size)
-
-    def encode(self, frames: torch.Tensor) -> torch.Tensor:
-        check_input(frames, self.input_shape, type(self).__name__)
-        return self.encoder(frames_to_unit_range(frames))

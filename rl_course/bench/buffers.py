@@ -15,6 +15,7 @@ import argparse
 import json
 import time
 
+import gymnasium as gym
 import numpy as np
 
 from rl_course.buffers import FrameReplayBuffer
@@ -53,7 +54,6 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--capacity", type=int, default=100_000)
     parser.add_argument("--samples", type=int, default=1000, help="batches timed per buffer")
     args = parser.parse_args(argv)
-    import gymnasium as gym
     from stable_baselines3.common.buffers import ReplayBuffer as SB3ReplayBuffer
 
     rollout = pong_transitions(3000)
