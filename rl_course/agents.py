@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import random
+import sys
 import time
 from abc import ABC, abstractmethod
 from pathlib import Path
@@ -78,6 +79,7 @@ class Agent(ABC):
         self.total_time_step = 0
         self.episode = 0
         self.train_seconds = 0.0  # wall time spent training, evaluations excluded
+        self.eval_seconds = 0.0  # wall time spent in the periodic evaluations
 
     # ------------------------------------------------------------- the algorithm (override)
     @abstractmethod
@@ -103,7 +105,8 @@ class Agent(ABC):
     # ------------------------------------------------------------- the loop
     def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, eval_every: int = 0,
               eval_seeds: Sequence[int] = (), eval_env: gym.Env | None = None, checkpoint_path: str | Path | None = None,
-              checkpoint_every: int = 0, progress: bool = True) -> MetricsLog:
+              checkpoint_every: int = 0, best_weights_path: str | Path | None = None,
+              best_weights_names: Sequence[str] | None = None, progress: bool = True) -> MetricsLog:
         """Train until ``total_steps`` environment steps (counting those of earlier, resumed runs).
 
         The first ``warmup_steps`` actions are uniformly random; afterwards a
@@ -113,12 +116,19 @@ class Agent(ABC):
         is written at the first episode end after every ``checkpoint_every``
         steps: resuming from it continues exactly as this run goes on. At the
         end, an episode still in progress counts as truncated, and a last
-        checkpoint is written.
+        checkpoint is written. With ``best_weights_path``, the weights of
+        ``best_weights_names`` are saved there whenever an evaluation beats
+        every earlier one (of this run, resumed or not): the policy before a
+        late collapse is kept, and the evaluation seeds must then differ from
+        those of the final test, or the choice would flatter it.
         """
         if eval_every and (not eval_seeds or eval_env is None):
             raise ValueError("eval_every needs eval_seeds and an eval_env (a separate copy of the environment: "
                              "evaluating on the training env would cut its episode short)")
-        bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step")
+        bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step",
+                   mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
+        earlier = self.metrics.series("eval_return")[1] if "eval_return" in self.metrics.history else []
+        best_return = max(earlier, default=-np.inf)
         observation, _ = self.env.reset(seed=self.seed + self.episode)
         episode_return, episode_length, last_checkpoint = 0.0, 0, self.total_time_step
         started = time.perf_counter()
@@ -139,10 +149,15 @@ class Agent(ABC):
                 if self.total_time_step % 100 == 0:
                     self.metrics.log(self.total_time_step, **losses)
             if eval_every and self.total_time_step % eval_every == 0:
-                self.train_seconds += time.perf_counter() - started
+                evaluation_started = time.perf_counter()
+                self.train_seconds += evaluation_started - started
                 result = self.evaluate(eval_seeds, eval_env)
                 self.metrics.log(self.total_time_step, eval_return=result.mean, train_seconds=self.train_seconds)
+                if best_weights_path and result.mean > best_return:
+                    best_return = result.mean
+                    self.save(best_weights_path, best_weights_names)
                 started = time.perf_counter()
+                self.eval_seconds += started - evaluation_started
             if terminated or truncated:
                 self.metrics.log(self.total_time_step, episode_return=episode_return, episode_length=episode_length)
                 bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}")
@@ -212,7 +227,7 @@ class Agent(ABC):
             "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
             "replay_buffer": _to_saveable(self.replay_buffer.state_dict()),
             "counters": {"total_time_step": self.total_time_step, "episode": self.episode,
-                         "train_seconds": self.train_seconds},
+                         "train_seconds": self.train_seconds, "eval_seconds": self.eval_seconds},
             "metrics": {name: list(rows) for name, rows in self.metrics.history.items()},
             "generators": {n: g.bit_generator.state for n, g in self.random_generators().items()},
             "torch_rng": torch.get_rng_state(), "numpy_rng": _to_saveable(np.random.get_state(legacy=False)),
@@ -231,8 +246,8 @@ class Agent(ABC):
             self.optimizers[name].load_state_dict(optimizer_state)
         self.replay_buffer.load_state_dict(_from_saved(state["replay_buffer"]))
         counters = state["counters"]
-        self.total_time_step, self.episode, self.train_seconds = (counters["total_time_step"], counters["episode"],
-                                                                  counters["train_seconds"])
+        self.total_time_step, self.episode = counters["total_time_step"], counters["episode"]
+        self.train_seconds, self.eval_seconds = counters["train_seconds"], counters["eval_seconds"]
         self.metrics.history.clear()
         self.metrics.history.update({name: [tuple(row) for row in rows] for name, rows in state["metrics"].items()})
         for name, generator in self.random_generators().items():
@@ -318,9 +333,10 @@ class TD3BaseAgent(Agent):
         self.critic_net1, self.critic_net2 = critic1.to(self.device), critic2.to(self.device)
         self.target_actor_net = frozen_copy(self.actor_net)
         self.target_critic_net1, self.target_critic_net2 = frozen_copy(self.critic_net1), frozen_copy(self.critic_net2)
-        self.actor_opt = torch.optim.Adam(self.actor_net.parameters(), lr=lr_actor)
-        self.critic_opt1 = torch.optim.Adam(self.critic_net1.parameters(), lr=lr_critic)
-        self.critic_opt2 = torch.optim.Adam(self.critic_net2.parameters(), lr=lr_critic)
+        # fused Adam: one kernel per step instead of a dozen per tensor, a third of TD3's update time on a CPU
+        self.actor_opt = torch.optim.Adam(self.actor_net.parameters(), lr=lr_actor, fused=True)
+        self.critic_opt1 = torch.optim.Adam(self.critic_net1.parameters(), lr=lr_critic, fused=True)
+        self.critic_opt2 = torch.optim.Adam(self.critic_net2.parameters(), lr=lr_critic, fused=True)
         self.networks = {"actor_net": self.actor_net, "critic_net1": self.critic_net1, "critic_net2": self.critic_net2,
                          "target_actor_net": self.target_actor_net, "target_critic_net1": self.target_critic_net1,
                          "target_critic_net2": self.target_critic_net2}

@@ -15,8 +15,8 @@ import torch.nn.functional as F
 from torch import nn
 
 from rl_course.agents import DQNBaseAgent, hard_update
-from rl_course.buffers import Batch, ReplayBuffer
-from rl_course.networks import QNetwork
+from rl_course.buffers import Batch, FrameReplayBuffer, ReplayBuffer
+from rl_course.networks import NatureCNN, QNetwork
 from rl_course.tabular import linear_epsilon
 
 
@@ -86,15 +86,22 @@ class DQNAgent(DQNBaseAgent):
 
 
 def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, device="cpu", metrics=None) -> DQNAgent:
-    """A ``DQNAgent`` for a vector-observation task, configured by a registry entry's hyperparameters.
+    """A ``DQNAgent`` configured by a registry entry's hyperparameters.
 
-    ``hyperparameters``: hidden, lr, batch_size, buffer_size, gamma, target_update_every,
+    Vector observations get a ``QNetwork`` of ``hidden`` sizes and a ``ReplayBuffer``;
+    frame stacks ``(k, 84, 84)`` get the Nature CNN and the ``FrameReplayBuffer``.
+    ``hyperparameters``: hidden (vector tasks), lr, batch_size, buffer_size, gamma, target_update_every,
     epsilon_start, epsilon_end, decay_fraction (of ``total_steps``), double, max_grad_norm.
     """
     h = hyperparameters
+    observation_shape, n_actions = env.observation_space.shape, env.action_space.n
     torch.manual_seed(seed)
-    q_net = QNetwork(env.observation_space.shape[0], env.action_space.n, tuple(h["hidden"]))
-    buffer = ReplayBuffer(h["buffer_size"], env.observation_space.shape, device=device)
+    if len(observation_shape) == 3:
+        q_net = NatureCNN(n_actions, stack_size=observation_shape[0])
+        buffer = FrameReplayBuffer(h["buffer_size"], observation_shape[1:], observation_shape[0], device=device)
+    else:
+        q_net = QNetwork(observation_shape[0], n_actions, tuple(h["hidden"]))
+        buffer = ReplayBuffer(h["buffer_size"], observation_shape, device=device)
     agent = DQNAgent(env, buffer, q_net, seed, gamma=h["gamma"], lr=h["lr"], batch_size=h["batch_size"],
                      target_update_every=h["target_update_every"], max_grad_norm=h["max_grad_norm"], device=device,
                      metrics=metrics,

@@ -134,10 +134,14 @@ def test_atomic_write_leaves_the_old_file_when_writing_fails(tmp_path):
 
 def test_every_registry_entry_loads_and_says_how_it_was_made():
     for name, entry in pretrained.registry().items():
+        assert entry["command"] == f"python -m rl_course.pretrained train {name}"
+        if entry["wall_time_s"] is None:  # defined, its full run not finished yet: a clear error, no stale files
+            with pytest.raises(FileNotFoundError, match=f"reproduce it with `{entry['command']}`"):
+                pretrained.load(name)
+            continue
         shipped = pretrained.load(name)
         points = entry["episodes"] if entry["algorithm"] == "q_learning" else entry["steps"] // entry["eval_every"]
         assert shipped.curves.shape == (len(entry["seeds"]), points)
-        assert entry["command"] == f"python -m rl_course.pretrained train {name}"
         assert entry["wall_time_s"] > 0 and entry["hardware"]
         env = shipped.make_env()
         assert env.action_space.contains(shipped.policy()(env.reset(seed=0)[0]))

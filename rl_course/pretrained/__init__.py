@@ -24,14 +24,26 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rl_course import ddpg, dqn, tabular
+from rl_course import ddpg, dqn, tabular, td3
 from rl_course.checkpoints import atomic_write
 from rl_course.evaluation import Evaluation, evaluate
-from rl_course.networks import Actor, QNetwork
+from rl_course.envs import make_atari
+from rl_course.networks import Actor, NatureCNN, PixelActor, QNetwork
 
 FOLDER = Path(__file__).resolve().parent
 REGISTRY = FOLDER / "registry.json"
 DEFAULT_EVALUATION_SEED = 10_000  # episode i of an evaluation is reset with seed S + i; far from training seeds
+
+
+NETWORKS = {"QNetwork": QNetwork, "NatureCNN": NatureCNN, "Actor": Actor, "PixelActor": PixelActor}
+
+
+def make_env(entry: dict, **kwargs) -> gym.Env:
+    """The environment of a registry entry: ``gym.make``, or a course maker (``"atari"``) with its arguments."""
+    env_kwargs = {**entry.get("env_kwargs", {}), **kwargs}
+    if entry.get("env_maker") == "atari":
+        return make_atari(entry["env_id"], **env_kwargs)
+    return gym.make(entry["env_id"], **env_kwargs)
 
 
 @dataclass(frozen=True)
@@ -43,35 +55,31 @@ class Pretrained:
     arrays: dict
 
     def make_env(self, **kwargs) -> gym.Env:
-        return gym.make(self.entry["env_id"], **self.entry.get("env_kwargs", {}), **kwargs)
+        return make_env(self.entry, **kwargs)
 
     def policy(self):
-        """``observation -> action`` for evaluation: greedy on the shipped Q-table or Q-network."""
+        """``observation -> action`` for evaluation: greedy on the shipped Q-table or Q-network, or the actor."""
         if self.entry["algorithm"] == "q_learning":
             return tabular.greedy_policy(self.arrays["q_table"])
-        if self.entry["algorithm"] == "ddpg":
-            actor = self._network(Actor, "actor")
-
+        network = self.network()
+        if self.entry["algorithm"] in ("ddpg", "td3"):
             def deterministic(observation):
                 with torch.no_grad():
-                    return actor(torch.as_tensor(observation, dtype=torch.float32).unsqueeze(0))[0].numpy()
+                    return network(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
             return deterministic
-        q_net = self.q_network()
 
         def greedy(observation):
             with torch.no_grad():
-                return int(q_net(torch.as_tensor(observation).unsqueeze(0)).argmax(dim=1).item())
+                return int(network(torch.as_tensor(observation).unsqueeze(0)).argmax(dim=1).item())
         return greedy
 
-    def q_network(self) -> torch.nn.Module:
-        """The shipped Q-network of a DQN entry, in evaluation mode."""
-        return self._network(QNetwork, "q_net")
-
-    def _network(self, cls, name: str) -> torch.nn.Module:
+    def network(self) -> torch.nn.Module:
+        """The shipped policy network (Q-network or actor) of a deep entry, in evaluation mode."""
+        cls = NETWORKS[self.entry["network_class"]]
         network = cls(**self.entry["network"])
         saved = torch.load(FOLDER / self.entry["weights"], map_location="cpu", weights_only=True)
         try:
-            network.load_state_dict(saved["networks"][name])
+            network.load_state_dict(saved["networks"][self.entry["policy_network"]])
         except RuntimeError as error:  # torch names the missing, unexpected and mis-sized keys
             raise ValueError(f"{self.name}: {self.entry['weights']} does not fit the registry's network "
                              f"{self.entry['network']}:\n{error}") from None
@@ -79,7 +87,7 @@ class Pretrained:
 
     @property
     def curves(self) -> np.ndarray:
-        """Tabular: per-episode returns ``(n_seeds, n_episodes)``; DQN: evaluation returns ``(n_seeds, n_evals)``."""
+        """Tabular: per-episode returns ``(n_seeds, n_episodes)``; deep: evaluation returns ``(n_seeds, n_evals)``."""
         return self.arrays["curves"]
 
 
@@ -132,42 +140,76 @@ def _train_q_learning(entry: dict) -> dict:
     return {"q_table": runs[0][0], "curves": np.stack([returns for _, returns in runs]).astype(np.float32)}
 
 
-def _train_deep(entry: dict, build, policy_networks: list[str]) -> dict:
-    """Train every seed; ship the first seed's policy network (the seed is fixed in advance, not picked)."""
+def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> dict:
+    """Train every seed; ship the first seed's policy network (the seed is fixed in advance, not picked).
+
+    The shipped weights are the final ones, or with ``"keep": "best"`` those of the
+    best periodic evaluation (on seeds from ``eval_seed``, apart from the test's).
+    With ``checkpoint_every`` and a ``checkpoint_dir``, each seed's run is
+    checkpointed there and a rerun resumes it where it stopped.
+    """
     h, steps = entry["hyperparameters"], entry["steps"]
-    curves, seconds = [], []
+    eval_seed = entry.get("eval_seed", DEFAULT_EVALUATION_SEED)
+    keep_best = entry.get("keep", "final") == "best"
+    arrays, seconds = {"curves": [], "train_seconds": [], "eval_seconds": []}, []
     for seed in entry["seeds"]:
-        env, eval_env = (gym.make(entry["env_id"], **entry.get("env_kwargs", {})) for _ in range(2))
+        env, eval_env = make_env(entry), make_env(entry)
         agent = build(env, h, steps, seed)
+        checkpoint = None
+        if checkpoint_dir is not None and entry.get("checkpoint_every"):
+            checkpoint = checkpoint_dir / f"{name}-seed{seed}.pt"
+            if checkpoint.exists():
+                agent.load_checkpoint(checkpoint)
+                print(f"{name} seed {seed}: resumed from {checkpoint} at step {agent.total_time_step:,}", flush=True)
+        shipped = seed == entry["seeds"][0]
         metrics = agent.train(steps, warmup_steps=h["warmup_steps"], update_every=h["update_every"],
-                              eval_every=entry["eval_every"], eval_seeds=range(10_000, 10_000 + entry["eval_episodes"]),
-                              eval_env=eval_env, progress=False)
+                              eval_every=entry["eval_every"], eval_seeds=range(eval_seed, eval_seed + entry["eval_episodes"]),
+                              eval_env=eval_env, checkpoint_path=checkpoint, checkpoint_every=entry.get("checkpoint_every", 0),
+                              best_weights_path=FOLDER / entry["weights"] if shipped and keep_best else None,
+                              best_weights_names=[entry["policy_network"]], progress=checkpoint is not None)
         eval_steps, returns = metrics.series("eval_return")
-        curves.append(returns)
-        seconds.append(agent.train_seconds)
-        if seed == entry["seeds"][0]:
-            agent.save(FOLDER / entry["weights"], names=policy_networks)
-    return {"curves": np.stack(curves).astype(np.float32), "eval_steps": eval_steps,
-            "train_seconds": np.array(seconds)}
+        arrays["curves"].append(returns)
+        arrays["train_seconds"].append(agent.train_seconds)
+        arrays["eval_seconds"].append(agent.eval_seconds)
+        if shipped:
+            if not keep_best:
+                agent.save(FOLDER / entry["weights"], names=[entry["policy_network"]])
+            arrays["episode_steps"], arrays["episode_returns"] = metrics.series("episode_return")
+    arrays = {key: np.asarray(value, dtype=np.float32 if key == "curves" else None) for key, value in arrays.items()}
+    return {**arrays, "eval_steps": eval_steps}
 
 
-TRAINERS = {
-    "q_learning": _train_q_learning,
-    "dqn": lambda entry: _train_deep(entry, dqn.build_dqn_agent, ["q_net"]),
-    "ddpg": lambda entry: _train_deep(entry, lambda env, h, steps, seed: ddpg.build_ddpg_agent(env, h, seed), ["actor"]),
-}
+def _build_ddpg(env, hyperparameters, steps, seed):
+    return ddpg.build_ddpg_agent(env, hyperparameters, seed)
 
 
-def train(name: str) -> dict:
-    """Rerun entry ``name``'s full-budget training and rewrite its files and registry entry."""
+def _build_td3(env, hyperparameters, steps, seed):
+    return td3.build_td3_agent(env, hyperparameters, seed)
+
+
+DEEP_BUILDERS = {"dqn": dqn.build_dqn_agent, "ddpg": _build_ddpg, "td3": _build_td3}
+
+
+def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
+    """Rerun entry ``name``'s full-budget training and rewrite its files and registry entry.
+
+    Entries with ``checkpoint_every`` (the long runs) checkpoint into ``checkpoint_dir``
+    and resume from it: run the same command again after an interruption.
+    """
     entry = entry_of(name)
-    if entry["algorithm"] not in TRAINERS:
+    if entry["algorithm"] != "q_learning" and entry["algorithm"] not in DEEP_BUILDERS:
         raise ValueError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
     # one torch thread: faster for these small networks, and the same reductions, so the same weights, every time
     torch.set_num_threads(1)
     start = time.perf_counter()
-    arrays = TRAINERS[entry["algorithm"]](entry)
-    entry["wall_time_s"] = round(time.perf_counter() - start, 1)
+    if entry["algorithm"] == "q_learning":
+        arrays = _train_q_learning(entry)
+        entry["wall_time_s"] = round(time.perf_counter() - start, 1)
+    else:
+        checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
+        arrays = _train_deep(name, entry, DEEP_BUILDERS[entry["algorithm"]], checkpoint_dir)
+        # a resumed run's time is the sum over its sessions, as its checkpoints counted it
+        entry["wall_time_s"] = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()), 1)
     entry["hardware"] = hardware()
 
     def write_arrays(path):

@@ -19,12 +19,14 @@ def main(argv: list[str] | None = None) -> None:
                           help="episode i is reset with seed S + i (default %(default)s)")
     train = commands.add_parser("train", help="rerun an entry's full-budget training and rewrite its files")
     train.add_argument("name")
+    train.add_argument("--checkpoint-dir", default="runs/pretrained",
+                       help="where long runs checkpoint, and resume from (default %(default)s)")
     args = parser.parse_args(argv)
 
     try:
         if args.command == "list":
             for name, entry in pretrained.registry().items():
-                print(f"{name:24} {entry['env_id']:16} {entry['wall_time_s']:>8} s  {entry['command']}")
+                print(f"{name:24} {entry['env_id']:16} {entry['wall_time_s'] or '-':>8} s  {entry['command']}")
         elif args.command == "evaluate":
             if args.episodes < 1:
                 parser.error("--episodes must be at least 1")
@@ -32,7 +34,7 @@ def main(argv: list[str] | None = None) -> None:
             print(result.table())
             print(json.dumps({"name": args.name, **result.summary()}))
         else:
-            entry = pretrained.train(args.name)
+            entry = pretrained.train(args.name, args.checkpoint_dir)
             print(f"trained {args.name} in {entry['wall_time_s']} s on {entry['hardware']}")
     except (KeyError, FileNotFoundError) as error:
         parser.exit(2, f"error: {error.args[0]}\n")
