@@ -9,6 +9,7 @@ if not os.environ.get("DISPLAY"):
 
 from rl_course import checks as check  # noqa: E402
 from rl_course.budget import Budget, budget  # noqa: E402
+from rl_course.checkpoints import run_folder  # noqa: E402
 from rl_course.seeding import seed_env, seed_everything  # noqa: E402
 
-__all__ = ["Budget", "budget", "check", "seed_env", "seed_everything"]
+__all__ = ["Budget", "budget", "check", "run_folder", "seed_env", "seed_everything"]

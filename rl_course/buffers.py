@@ -116,6 +116,18 @@ class ReplayBuffer(Resumable):
                      tensor(next_observations), tensor(self.terminated[index]), tensor(self.truncated[index]))
 
 
+def stack_window(newest: np.ndarray, episode_start: np.ndarray, stack_size: int) -> np.ndarray:
+    """The frames a transition's two stacks are rebuilt from: ``(batch,)``, ``(batch,)`` -> ``(batch, k + 1)``.
+
+    ``newest[i]`` is the absolute index of transition i's newest frame (that of
+    its next observation), ``episode_start[i]`` that of its episode's reset
+    frame. Row i lists frames ``newest - k .. newest``: the observation's stack
+    is its first k, the next observation's its last k. Indices before the
+    episode's start are clamped to it, the reset-frame padding of ``FrameStack``.
+    """
+    return np.maximum(newest[:, None] + np.arange(-stack_size, 1), episode_start[:, None])
+
+
 class FrameReplayBuffer(Resumable):
     """Replay for stacked frames that stores each frame once.
 
@@ -208,9 +220,7 @@ class FrameReplayBuffer(Resumable):
             valid = self.has_transition[candidates] & (first_needed >= oldest)
             slots[missing[valid]] = candidates[valid]
             missing = missing[~valid]
-        absolute = self._absolute(slots)
-        # frames t-k .. t of each transition, clamped to its episode's first frame: (batch, k + 1)
-        window = np.maximum(absolute[:, None] + np.arange(-self.stack_size, 1), self.episode_start[slots, None])
+        window = stack_window(self._absolute(slots), self.episode_start[slots], self.stack_size)
         slots_needed = torch.from_numpy((window % self.capacity).ravel())
         # torch's index_select gathers the frames about twice as fast as NumPy's fancy indexing
         stacks = torch.from_numpy(self.frames).index_select(0, slots_needed).view(batch_size, -1, *self.frame_shape)

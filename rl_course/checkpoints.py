@@ -25,3 +25,11 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
+
+
+def run_folder(name: str) -> Path:
+    """The folder of a notebook's run files (checkpoints, logs): ``runs/<name>`` under
+    ``$RL_COURSE_RUNS`` if set, else under the working directory; created if missing."""
+    folder = Path(os.environ.get("RL_COURSE_RUNS", "runs")) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder

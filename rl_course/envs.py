@@ -53,6 +53,7 @@ def make_atari(env_id: str = "ALE/Pong-v5", stack_size: int | None = None, **mak
     import ale_py  # registers the ALE/ environments with gymnasium
 
     gym.register_envs(ale_py)
+    ale_py.ALEInterface.setLoggerMode(ale_py.LoggerMode.Error)  # no banner on stderr: notebook outputs stay clean
     env = gym.make(env_id, frameskip=1, **make_kwargs)
     env = gym.wrappers.AtariPreprocessing(env, noop_max=30, frame_skip=4, screen_size=84, grayscale_obs=True)
     return gym.wrappers.FrameStackObservation(env, stack_size) if stack_size else env
@@ -98,6 +99,43 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.frame(observation), total, terminated, truncated, info
 
 
+class GrassPenalty(gym.Wrapper):
+    """CarRacing: each frame with all four wheels on the grass costs `penalty` more; after `patience` such
+    frames in a row the episode is cut short (truncated: the car could still drive back). Notebook 05's solution."""
+
+    def __init__(self, env, penalty=0.05, patience=100):
+        super().__init__(env)
+        self.penalty, self.patience = penalty, patience
+        self.frames_on_grass = 0
+
+    def reset(self, **kwargs):
+        self.frames_on_grass = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        on_grass = all(len(wheel.tiles) == 0 for wheel in self.env.unwrapped.car.wheels)
+        self.frames_on_grass = self.frames_on_grass + 1 if on_grass else 0
+        if on_grass:
+            reward -= self.penalty
+        return observation, reward, terminated, truncated or self.frames_on_grass >= self.patience, info
+
+
+def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: dict | None = None,
+                   **make_kwargs) -> gym.Env:
+    """CarRacing-v3 as the TD3 lab's agent sees it: 84x84 grayscale frames without the dashboard, each
+    action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 84, 84)`` uint8.
+
+    ``grass_penalty``: the keyword arguments of ``GrassPenalty`` to train on the custom reward
+    (per frame, under the action repeat); ``None`` keeps the task's own reward, for evaluation.
+    """
+    env = gym.make("CarRacing-v3", **make_kwargs)
+    if grass_penalty is not None:
+        env = GrassPenalty(env, **grass_penalty)
+    env = CarRacingPreprocessing(env, action_repeat=action_repeat)
+    return gym.wrappers.FrameStackObservation(env, stack_size)
+
+
 class FailurePenalty(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """The reward of a terminating step becomes ``penalty`` (the DQN handout's -1 on failure).
 
@@ -137,3 +175,21 @@ class CartPoleShapedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         x, _, angle, _ = observation
         shaped = 0.5 * (1 - abs(x) / self.X_LIMIT) + 0.5 * (1 - abs(angle) / self.ANGLE_LIMIT)
         return observation, -1.0 if terminated else float(shaped), terminated, truncated, info
+
+
+class FallPenalty(gym.Wrapper):
+    """BipedalWalker's -100 for falling becomes `penalty`; every other reward is kept.
+
+    The walker's episode also terminates when it reaches the far end, with an
+    ordinary reward: only the fall, a terminating step whose reward is exactly
+    -100, changes. Notebook 06's solution, statement for statement.
+    """
+
+    def __init__(self, env, penalty):
+        super().__init__(env)
+        self.penalty = penalty
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        fell = terminated and reward == -100.0
+        return observation, self.penalty if fell else reward, terminated, truncated, info

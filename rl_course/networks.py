@@ -59,25 +59,31 @@ class QNetwork(nn.Module):
 
 
 class NatureCNN(nn.Module):
-    """The Q-network of Mnih et al. (2015).
+    """The Q-network of Mnih et al. (2015), with the layer names of the DQN handout.
 
-    ``(batch, k, 84, 84)`` -> conv 32 8x8 stride 4 -> conv 64 4x4 stride 2 ->
-    conv 64 3x3 stride 1 -> flatten 64*7*7 = 3136 -> 512 -> ``(batch, n_actions)``, ReLU between.
+    ``(batch, k, 84, 84)`` uint8 -> conv1 32 8x8 stride 4 -> conv2 64 4x4 stride 2 ->
+    conv3 64 3x3 stride 1 -> flatten 64*7*7 = 3136 -> fc1 512 -> fc2 ``(batch, n_actions)``, ReLU between.
+    Notebook 03's solution, statement for statement (a test compares them).
     """
 
-    def __init__(self, n_actions: int, stack_size: int = 4):
+    def __init__(self, n_actions, stack_size=4):
         super().__init__()
-        self.input_shape, self.n_actions = (stack_size, 84, 84), n_actions
-        self.features = nn.Sequential(
-            nn.Conv2d(stack_size, 32, kernel_size=8, stride=4), nn.ReLU(),
-            nn.Conv2d(32, 64, kernel_size=4, stride=2), nn.ReLU(),
-            nn.Conv2d(64, 64, kernel_size=3, stride=1), nn.ReLU(),
-            nn.Flatten())
-        self.head = mlp([3136, 512, n_actions])
+        self.n_actions = n_actions
+        self.input_shape = (stack_size, 84, 84)
+        self.conv1 = nn.Conv2d(stack_size, 32, kernel_size=8, stride=4)
+        self.conv2 = nn.Conv2d(32, 64, kernel_size=4, stride=2)
+        self.conv3 = nn.Conv2d(64, 64, kernel_size=3, stride=1)
+        self.fc1 = nn.Linear(3136, 512)
+        self.fc2 = nn.Linear(512, n_actions)
 
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        check_input(frames, self.input_shape, type(self).__name__)
-        return self.head(self.features(frames_to_unit_range(frames)))
+    def forward(self, frames):
+        check_input(frames, self.input_shape, "NatureCNN")
+        x = frames.float() / 255.0
+        x = torch.relu(self.conv1(x))
+        x = torch.relu(self.conv2(x))
+        x = torch.relu(self.conv3(x))
+        x = torch.relu(self.fc1(x.flatten(start_dim=1)))
+        return self.fc2(x)
 
 
 def squash_to_bounds(raw: torch.Tensor, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
@@ -132,7 +138,8 @@ class Critic(nn.Module):
 
 def pixel_encoder(stack_size: int) -> nn.Sequential:
     """The Nature CNN's convolutions: ``(batch, k, 84, 84)`` in [0, 1] -> ``(batch, 3136)``."""
-    return NatureCNN(1, stack_size).features
+    cnn = NatureCNN(1, stack_size)
+    return nn.Sequential(cnn.conv1, nn.ReLU(), cnn.conv2, nn.ReLU(), cnn.conv3, nn.ReLU(), nn.Flatten())
 
 
 class PixelInput:

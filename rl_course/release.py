@@ -8,7 +8,9 @@ In every code cell, each region between ``### BEGIN SOLUTION`` and
 and each region between ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS``
 is removed. Outputs are cleared from the first TODO cell on, since they show
 what the solutions produce; the outputs before it (setup, environment tours)
-are kept.
+are kept. Each edition records the instructor notebook it comes from in its
+metadata (``rl_course.notebook``), so that ``python -m rl_course.grade`` can
+match a submission to its answer key even when the student renamed the file.
 """
 
 from __future__ import annotations
@@ -86,6 +88,7 @@ def student_notebook(notebook, name: str):
     """The student edition of one instructor notebook (a new object; the input is untouched)."""
     edition = copy.deepcopy(notebook)
     edition.metadata.pop("widgets", None)  # widget state belongs to the cleared outputs
+    edition.metadata["rl_course"] = {"notebook": name}
     past_first_todo = False
     for index, cell in enumerate(edition.cells):
         if cell.cell_type != "code":

@@ -63,6 +63,26 @@ def critic_step(critic: nn.Module, optimizer: torch.optim.Optimizer, batch: Batc
     return loss.item()
 
 
+def vector_networks(obs_dim, action_low, action_high, hidden):
+    """TD3's actor and twin critics for vector observations, each an MLP of ``hidden`` sizes (400, 300 in the paper).
+
+    The critics are two separately initialised networks: the min of two
+    independent estimates is what damps overestimation.
+    """
+    actor = Actor(obs_dim, action_low, action_high, hidden)
+    critic1 = Critic(obs_dim, len(action_low), hidden)
+    critic2 = Critic(obs_dim, len(action_low), hidden)
+    return actor, critic1, critic2
+
+
+def deterministic_policy(actor):
+    """The policy to evaluate: ``observation -> actor's action`` as a NumPy array, no noise, no gradient."""
+    def policy(observation):
+        with torch.no_grad():
+            return actor(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
+    return policy
+
+
 class TD3Agent(TD3BaseAgent):
     """TD3 from the functions above; the switches turn each trick off for the ablations.
 
@@ -122,8 +142,7 @@ def build_td3_agent(env, hyperparameters: dict, seed: int, device="cpu", metrics
         buffer = FrameReplayBuffer(h["buffer_size"], observation_shape[1:], stack_size, action_space.shape,
                                    action_dtype=np.float32, device=device)
     else:
-        actor = Actor(observation_shape[0], action_space.low, action_space.high, tuple(h["hidden"]))
-        critics = [Critic(observation_shape[0], action_dim, tuple(h["hidden"])) for _ in range(2)]
+        actor, *critics = vector_networks(observation_shape[0], action_space.low, action_space.high, tuple(h["hidden"]))
         buffer = ReplayBuffer(h["buffer_size"], observation_shape, action_space.shape, action_dtype=np.float32,
                               device=device)
     noise = GaussianNoise(action_dim, h["noise_sigma"], seed)

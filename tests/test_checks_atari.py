@@ -1,10 +1,11 @@
 """The notebook-03 checks: frame stacks against gymnasium's on Pong, and the Nature network's layers."""
 
+import numpy as np
 import pytest
 import torch
 from torch import nn
 
-from rl_course import check, frames
+from rl_course import buffers, check, frames
 from rl_course.networks import NatureCNN
 
 
@@ -81,3 +82,22 @@ class Variant(nn.Module):
 def test_nature_cnn_names_the_wrong_layer(switch, phrase):
     with pytest.raises(AssertionError, match=phrase):
         check.nature_cnn(lambda n: Variant(n, **switch))
+
+
+def test_stack_window_accepts_the_solution(capsys):
+    check.stack_window(buffers.stack_window)
+    assert capsys.readouterr().out.startswith("✔ stack_window: 58 stored Pong transitions")
+
+
+@pytest.mark.parametrize("mistake, phrase", [
+    (lambda newest, start, k: newest[:, None] + np.arange(-k, 1), "reaches into the previous episode"),
+    (lambda newest, start, k: np.minimum(newest[:, None] + np.arange(-k, 1), start[:, None]), "clamps with np.minimum"),
+    (lambda newest, start, k: buffers.stack_window(newest, start, k)[:, ::-1], "newest first"),
+    (lambda newest, start, k: buffers.stack_window(newest + 1, start, k), "one frame late"),
+    (lambda newest, start, k: buffers.stack_window(newest, start, k)[:, 1:], r"shape \(batch, k \+ 1\)"),
+    (lambda newest, start, k: buffers.stack_window(newest, start, k).tolist(), r"got list"),
+    (lambda newest, start, k: buffers.stack_window(newest, start + 1, k), "expected"),
+])
+def test_stack_window_names_the_mistake(mistake, phrase):
+    with pytest.raises(AssertionError, match=phrase):
+        check.stack_window(mistake)

@@ -10,19 +10,21 @@ from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
 def test_nature_cnn_has_the_papers_layers():
     net = NatureCNN(6)
-    convs = [m for m in net.features if isinstance(m, torch.nn.Conv2d)]
+    convs = [net.conv1, net.conv2, net.conv3]
     assert [(c.out_channels, c.kernel_size, c.stride) for c in convs] == [
         (32, (8, 8), (4, 4)), (64, (4, 4), (2, 2)), (64, (3, 3), (1, 1))]
-    assert [(m.in_features, m.out_features) for m in net.head if isinstance(m, torch.nn.Linear)] == [(3136, 512), (512, 6)]
+    assert [(m.in_features, m.out_features) for m in (net.fc1, net.fc2)] == [(3136, 512), (512, 6)]
     frames = torch.randint(0, 256, (2, 4, 84, 84), dtype=torch.uint8)
     assert net(frames).shape == (2, 6)
-    assert torch.allclose(net(frames), net(frames.float() / 255), atol=1e-6)  # uint8 is scaled inside
+    first_layer_input = {}
+    net.conv1.register_forward_pre_hook(lambda module, args: first_layer_input.setdefault("x", args[0]))
+    net(frames)
+    assert torch.equal(first_layer_input["x"], frames.float() / 255)  # uint8 is scaled inside
 
 
 @pytest.mark.parametrize("frames, message", [
     (torch.zeros(4, 84, 84, dtype=torch.uint8), r"\(batch, 4, 84, 84\), got \(4, 84, 84\); add the batch"),
     (torch.zeros(1, 84, 84, 4, dtype=torch.uint8), r"got \(1, 84, 84, 4\)"),
-    (torch.full((1, 4, 84, 84), 255.0), "float frames must be scaled to"),
 ])
 def test_nature_cnn_says_what_input_it_expected(frames, message):
     with pytest.raises(ValueError, match=message):

@@ -9,12 +9,13 @@ import inspect
 
 import pytest
 
-from rl_course import agents, ddpg, dqn, networks, noise, release, tabular
+from rl_course import agents, buffers, ddpg, dqn, envs, frames, networks, noise, release, tabular, td3
 from tests.conftest import ROOT, read
 
 # notebook -> the library modules holding the reference of each of its TODO functions and its agent classes
-REFERENCES = {"01_qlearning": [tabular], "02_dqn_cartpole": [dqn, agents],
-              "04_ddpg": [ddpg, networks, agents, noise]}
+REFERENCES = {"01_qlearning": [tabular], "02_dqn_cartpole": [dqn, agents], "03_dqn_pong": [frames, networks, buffers],
+              "04_ddpg": [ddpg, networks, agents, noise], "05_td3_carracing": [td3, envs],
+              "06_td3_bipedal": [td3, envs]}
 
 
 def without_docstring(function: ast.FunctionDef) -> list[str]:

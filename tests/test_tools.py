@@ -189,3 +189,28 @@ def test_reward_wrappers_pass_the_checker_and_penalise_only_termination():
     shaped = CartPoleShapedReward(gym.make("CartPole-v1"))
     shaped.reset(seed=0)
     assert 0.8 < shaped.step(1)[1] <= 1.0  # near the centre, nearly upright
+
+
+def tiny_td3_entry():
+    entry = json.loads(json.dumps(pretrained.entry_of("bipedal-td3")))  # a deep copy
+    entry.update(env_id="Pendulum-v1", steps=400, eval_every=100, eval_episodes=1, checkpoint_every=200,
+                 weights="tiny.pt", file="tiny.npz",
+                 network={"obs_dim": 3, "action_low": [-2.0], "action_high": [2.0], "hidden": [8]})
+    entry["hyperparameters"].update(hidden=[8], buffer_size=1000, warmup_steps=50, batch_size=16)
+    return entry
+
+
+def test_a_long_run_resumes_from_its_checkpoint_and_ships_its_best_evaluation(tmp_path, monkeypatch):
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
+    entry = tiny_td3_entry()
+    uninterrupted = pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path / "a")
+
+    stopped = dict(entry, steps=200)  # a first session that ends at step 200, then a second one
+    pretrained._train_deep("tiny", stopped, pretrained.DEEP_BUILDERS["td3"], tmp_path / "b")
+    resumed = pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path / "b")
+    for key in ("curves", "eval_steps", "episode_steps", "episode_returns"):
+        np.testing.assert_array_equal(resumed[key], uninterrupted[key])
+    best = int(np.argmax(uninterrupted["curves"][0]))
+    shipped = pretrained.Pretrained("tiny", entry, resumed)
+    episode = evaluate(shipped.make_env(), shipped.policy(), [entry["eval_seed"]])
+    assert episode.mean == pytest.approx(uninterrupted["curves"][0, best], abs=1e-4)  # the best one was kept

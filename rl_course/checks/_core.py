@@ -8,7 +8,7 @@ from a terminal state") instead of printing two arrays.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import torch

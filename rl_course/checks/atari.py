@@ -1,4 +1,5 @@
-"""Checks for notebook 03: the frame stack of the DQN handout and the Nature DQN network."""
+"""Checks for notebook 03: the frame stack of the DQN handout, the Nature DQN network and the
+frame replay buffer's stack window."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from rl_course.checks._core import passed, run_student
+from rl_course import buffers
+from rl_course.checks._core import expect, passed, run_student
 from rl_course.envs import make_atari
 
 STACK = 4
@@ -109,3 +111,56 @@ def nature_cnn(network_class, seed: int = 0) -> None:
             raise AssertionError(f"{name}: the network is linear; put a ReLU after each convolution and after "
                                  "the 512-unit layer")
     passed(name, "32x8s4, 64x4s2, 64x3s1, 3136 -> 512 -> n_actions, uint8 scaled inside")
+
+
+def _stored_pong_rollout(seed: int, episodes: int = 4, episode_frames: int = 120, capacity: int = 64):
+    """A seeded random Pong rollout through a small ``FrameReplayBuffer`` (short episodes, a wrapped ring).
+
+    Returns the buffer, the absolute indices of the newest frames of the transitions
+    it still holds, their episodes' first frames, and gymnasium's
+    ``(observation, next_observation)`` stacks of those transitions.
+    """
+    env = make_atari("ALE/Pong-v5", stack_size=STACK, max_episode_steps=episode_frames)  # 4 frames per step
+    buffer = buffers.FrameReplayBuffer(capacity, stack_size=STACK)
+    rng, stacks = np.random.default_rng(seed), {}
+    for episode in range(episodes):
+        observation, done = env.reset(seed=seed + episode)[0], False
+        while not done:
+            action = int(rng.integers(env.action_space.n))
+            next_observation, reward, terminated, truncated, _ = env.step(action)
+            buffer.add(observation, action, reward, next_observation, terminated, truncated)
+            stacks[buffer.frames_written - 1] = (observation, next_observation)
+            observation, done = next_observation, terminated or truncated
+    oldest = buffer.frames_written - capacity  # frames before it have been overwritten by the ring
+    held = [t for t in stacks if t >= oldest and max(t - STACK, buffer.episode_start[t % capacity]) >= oldest]
+    newest = np.array(held)
+    return buffer, newest, buffer.episode_start[newest % capacity], [stacks[t] for t in newest]
+
+
+def stack_window(student, seed: int = 0) -> None:
+    """Check ``stack_window(newest, episode_start, k) -> (batch, k + 1)`` frame indices on a real Pong buffer."""
+    name = "stack_window"
+    buffer, newest, starts, expected_stacks = _stored_pong_rollout(seed)
+    window = run_student(student, newest.copy(), starts.copy(), STACK)
+    if not isinstance(window, np.ndarray) or window.shape != (len(newest), STACK + 1):
+        shape = window.shape if isinstance(window, np.ndarray) else type(window).__name__
+        raise AssertionError(f"{name}: return an array of shape (batch, k + 1) = {(len(newest), STACK + 1)}, got "
+                             f"{shape}: k frames for the observation and one more, the newest, for the next one")
+    offsets = np.arange(-STACK, 1)
+    expect(window, buffers.stack_window(newest, starts, STACK), what=name, mistakes={
+        "reaches into the previous episode; clamp each index to the episode's first frame (np.maximum)":
+            newest[:, None] + offsets,
+        "clamps with np.minimum; indices before the episode's first frame must be raised to it (np.maximum)":
+            np.minimum(newest[:, None] + offsets, starts[:, None]),
+        "lists the frames newest first; the stack keeps them oldest first, newest last":
+            np.maximum(newest[:, None] + offsets, starts[:, None])[:, ::-1],
+        "is one frame late: the window ends at the newest frame, newest - k .. newest":
+            np.maximum(newest[:, None] + offsets + 1, starts[:, None]),
+    })
+    frames = buffer.frames[window % buffer.capacity]
+    for (observation, next_observation), rebuilt in zip(expected_stacks, frames):
+        if not (np.array_equal(rebuilt[:-1], observation) and np.array_equal(rebuilt[1:], next_observation)):
+            raise AssertionError(f"{name}: the rebuilt stacks differ from gymnasium's FrameStackObservation")
+    episode_starts = int(np.sum(newest - STACK < starts))
+    passed(name, f"{len(newest)} stored Pong transitions rebuilt exactly as gymnasium's stacks, "
+                 f"{episode_starts} of them padded at an episode's start")

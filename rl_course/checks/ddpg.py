@@ -38,6 +38,33 @@ def squash_to_bounds(student, seed: int = 0) -> None:
     passed(name, "tanh, then an affine map onto [low, high], with gradient")
 
 
+
+def squash_to_bounds_edge_cases(student, seed: int = 0) -> None:
+    """Check ``squash_to_bounds`` on other bounds than the visible check's: Pendulum's [-2, 2] with a
+    batch of one, and two dimensions with bounds that are not symmetric, on saturated raw outputs.
+
+    A solution that hard-codes the bounds or the action dimension passes the
+    visible check and fails here.
+    """
+    name = "squash_to_bounds"
+    generator = torch.Generator().manual_seed(seed)
+    cases = [(torch.randn(1, 1, generator=generator), torch.tensor([-2.0]), torch.tensor([2.0])),
+             (100 * torch.randn(16, 2, generator=generator), torch.tensor([0.0, -0.5]), torch.tensor([10.0, 0.25]))]
+    for raw, low, high in cases:
+        raw = raw.requires_grad_()
+        where = f"{name} with low={low.tolist()}, high={high.tolist()} on raw outputs of shape {tuple(raw.shape)}"
+        actions = run_student(student, raw, low, high)
+        if not isinstance(actions, torch.Tensor) or actions.shape != raw.shape:
+            shape = tuple(actions.shape) if isinstance(actions, torch.Tensor) else type(actions).__name__
+            raise AssertionError(f"{where}: return a tensor of the raw output's shape {tuple(raw.shape)}, got "
+                                 f"{shape}; take the bounds from the low and high arguments")
+        if not actions.requires_grad:
+            raise AssertionError(f"{where}: the actions carry no gradient; use torch operations (torch.tanh)")
+        expect(actions.detach().numpy(), networks.squash_to_bounds(raw, low, high).detach().numpy(), what=where,
+               atol=1e-5)
+    passed(name, "other bounds, one and two dimensions, saturated outputs")
+
+
 def critic_value(student, seed: int = 0) -> None:
     """Check ``critic_value(critic_body, observations, actions) -> (batch,)``."""
     name = "critic_value"

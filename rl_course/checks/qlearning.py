@@ -74,6 +74,47 @@ def epsilon_greedy(student, seed: int = 0) -> None:
     passed(name, "greedy, ties at random, explores with probability epsilon")
 
 
+
+def epsilon_greedy_edge_cases(student, seed: int = 0) -> None:
+    """Check ``epsilon_greedy`` beyond the visible check's four actions: seven actions with
+    negative Q-values, ties between negative maxima, and a state with a single action.
+
+    A solution that hard-codes the number of actions, or starts its search for
+    the maximum at 0, passes the visible check and fails here.
+    """
+    name = "epsilon_greedy"
+    rng = np.random.default_rng(seed)
+    single = np.array([-3.0])
+    for epsilon in (0.0, 1.0):
+        actions = {run_student(student, single.copy(), epsilon, rng) for _ in range(50)}
+        if actions != {0}:
+            raise AssertionError(f"{name}: with a single action (q_values={single.tolist()}) and epsilon={epsilon} "
+                                 f"the only choice is action 0, got actions {sorted(actions)}; draw random actions "
+                                 "from range(len(q_values)), not from a fixed number of actions")
+
+    q_values = -10 + rng.permutation(7).astype(float)  # seven distinct negative values
+    best = int(np.argmax(q_values))
+    greedy = {run_student(student, q_values.copy(), 0.0, rng) for _ in range(50)}
+    if greedy != {best}:
+        raise AssertionError(f"{name}: with epsilon=0 and all-negative q_values={q_values.tolist()} it must pick "
+                             f"action {best}, got actions {sorted(greedy)} (a search for the maximum that starts "
+                             "at 0 never finds a negative one; use q_values.max())")
+
+    n = 14_000
+    uniform = np.bincount([run_student(student, q_values.copy(), 1.0, rng) for _ in range(n)], minlength=7) / n
+    if len(uniform) != 7 or np.abs(uniform - 1 / 7).max() > 0.02:
+        raise AssertionError(f"{name}: with 7 actions and epsilon=1 every action should be chosen with "
+                             f"probability 1/7, got frequencies {np.round(uniform, 3).tolist()}; the number of "
+                             "actions is len(q_values)")
+
+    tied = np.array([-1.0, -5.0, -1.0])
+    choices = np.bincount([run_student(student, tied.copy(), 0.0, rng) for _ in range(2_000)], minlength=3) / 2_000
+    if choices[1] > 0 or not 0.4 < choices[0] < 0.6:
+        raise AssertionError(f"{name}: with epsilon=0 and q_values={tied.tolist()} actions 0 and 2 should each be "
+                             f"chosen half the time, got frequencies {np.round(choices, 3).tolist()}")
+    passed(name, "any number of actions, negative Q-values, a single action")
+
+
 # ----------------------------------------------------------------- TD updates
 def _transitions(rng: np.random.Generator, n_states: int, n_actions: int):
     """Transitions covering the edge cases: terminal, self-loop, alpha=1, gamma=1."""

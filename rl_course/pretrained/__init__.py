@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +28,7 @@ import torch
 from rl_course import ddpg, dqn, tabular, td3
 from rl_course.checkpoints import atomic_write
 from rl_course.evaluation import Evaluation, evaluate
-from rl_course.envs import make_atari
+from rl_course.envs import make_atari, make_carracing
 from rl_course.networks import Actor, NatureCNN, PixelActor, QNetwork
 
 FOLDER = Path(__file__).resolve().parent
@@ -43,6 +44,8 @@ def make_env(entry: dict, **kwargs) -> gym.Env:
     env_kwargs = {**entry.get("env_kwargs", {}), **kwargs}
     if entry.get("env_maker") == "atari":
         return make_atari(entry["env_id"], **env_kwargs)
+    if entry.get("env_maker") == "carracing":
+        return make_carracing(**env_kwargs)
     return gym.make(entry["env_id"], **env_kwargs)
 
 
@@ -63,10 +66,7 @@ class Pretrained:
             return tabular.greedy_policy(self.arrays["q_table"])
         network = self.network()
         if self.entry["algorithm"] in ("ddpg", "td3"):
-            def deterministic(observation):
-                with torch.no_grad():
-                    return network(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
-            return deterministic
+            return td3.deterministic_policy(network)
 
         def greedy(observation):
             with torch.no_grad():
@@ -151,9 +151,12 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
     h, steps = entry["hyperparameters"], entry["steps"]
     eval_seed = entry.get("eval_seed", DEFAULT_EVALUATION_SEED)
     keep_best = entry.get("keep", "final") == "best"
-    arrays, seconds = {"curves": [], "train_seconds": [], "eval_seconds": []}, []
+    if keep_best and checkpoint_dir is None:
+        raise ValueError(f"{name} ships its best evaluation: give a checkpoint_dir to keep it in while training")
+    arrays = {"curves": [], "train_seconds": [], "eval_seconds": []}
     for seed in entry["seeds"]:
-        env, eval_env = make_env(entry), make_env(entry)
+        # training may use a custom reward (train_env_kwargs); evaluation always scores the task's own
+        env, eval_env = make_env(entry, **entry.get("train_env_kwargs", {})), make_env(entry)
         agent = build(env, h, steps, seed)
         checkpoint = None
         if checkpoint_dir is not None and entry.get("checkpoint_every"):
@@ -162,17 +165,20 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
                 agent.load_checkpoint(checkpoint)
                 print(f"{name} seed {seed}: resumed from {checkpoint} at step {agent.total_time_step:,}", flush=True)
         shipped = seed == entry["seeds"][0]
+        best = checkpoint_dir / f"{name}-seed{seed}-best.pt" if shipped and keep_best else None
         metrics = agent.train(steps, warmup_steps=h["warmup_steps"], update_every=h["update_every"],
                               eval_every=entry["eval_every"], eval_seeds=range(eval_seed, eval_seed + entry["eval_episodes"]),
                               eval_env=eval_env, checkpoint_path=checkpoint, checkpoint_every=entry.get("checkpoint_every", 0),
-                              best_weights_path=FOLDER / entry["weights"] if shipped and keep_best else None,
+                              best_weights_path=best,
                               best_weights_names=[entry["policy_network"]], progress=checkpoint is not None)
         eval_steps, returns = metrics.series("eval_return")
         arrays["curves"].append(returns)
         arrays["train_seconds"].append(agent.train_seconds)
         arrays["eval_seconds"].append(agent.eval_seconds)
-        if shipped:
-            if not keep_best:
+        if shipped:  # the package gets the weights only when the run is complete
+            if keep_best:
+                atomic_write(FOLDER / entry["weights"], lambda path: shutil.copyfile(best, path))
+            else:
                 agent.save(FOLDER / entry["weights"], names=[entry["policy_network"]])
             arrays["episode_steps"], arrays["episode_returns"] = metrics.series("episode_return")
     arrays = {key: np.asarray(value, dtype=np.float32 if key == "curves" else None) for key, value in arrays.items()}

@@ -1,0 +1,158 @@
+"""Grade student submissions with the visible and the hidden checks.
+
+    python -m rl_course.grade submissions/ --out grades.csv
+
+Each submitted notebook is matched to its instructor notebook (the answer
+key), checked for deleted or reordered cells, and run in a fresh kernel in a
+temporary copy, with the quick budget and a time limit. Its check cells are
+replaced by the instructor's, hidden tests included, and every check part
+gets a verdict and the message of its failure. A submission that cannot be
+graded (not JSON, cells deleted, ...) gets its reason instead; it never stops
+the grading of the others.
+
+What a submission may not do while it runs (write outside its working folder,
+read the answer key, call the library's reference solution in place of its
+own code) is refused by ``rl_course.grade.guard``: a tripwire, not a sandbox.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rl_course.grade.answer_key import AnswerKey, instructor_notebooks, read_answer_key
+from rl_course.grade.execute import run_steps
+from rl_course.grade.submission import (
+    NotGradable,
+    Submission,
+    check_cells_kept,
+    find_submissions,
+    matching_name,
+    read_json,
+    read_notebook,
+    steps_to_run,
+)
+
+DEFAULT_TIME_LIMIT = 300  # seconds per notebook: several times the slowest quick-budget run up to its last check
+
+
+@dataclass(frozen=True)
+class Grade:
+    """One student's result on one check part."""
+
+    student: str
+    notebook: str
+    check: str
+    part: str  # "visible" or "hidden"
+    passed: bool
+    points: float
+    max_points: float
+    message: str  # why it failed ("" when it passed)
+
+
+@dataclass
+class GradedNotebook:
+    """All grades of one student on one notebook, and the problems of the notebook as a whole."""
+
+    student: str
+    notebook: str  # the instructor notebook's name, or the submitted file's when none matches
+    grades: list[Grade] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def points(self) -> float:
+        return sum(grade.points for grade in self.grades)
+
+    @property
+    def max_points(self) -> float:
+        return sum(grade.max_points for grade in self.grades)
+
+
+def not_graded(student: str, key: AnswerKey, reason: str) -> GradedNotebook:
+    """Every check of ``key`` failed for ``reason``."""
+    grades = [Grade(student, key.name, check.name, check.part, False, 0.0, check.points, f"not graded: {reason}")
+              for check in key.checks]
+    return GradedNotebook(student, key.name, grades, [reason])
+
+
+def grade_one(submission: Submission, key: AnswerKey, raw: dict, denied_reads: list[Path],
+              time_limit: float) -> GradedNotebook:
+    """Run one matched submission and grade each of its checks."""
+    try:
+        check_cells_kept(raw, key)
+        steps = steps_to_run(read_notebook(raw), key)
+    except NotGradable as reason:
+        return not_graded(submission.student, key, str(reason))
+    with tempfile.TemporaryDirectory(prefix="rl_course_grade_") as folder:
+        work_folder = Path(folder) / submission.student
+        work_folder.mkdir()
+        shutil.copyfile(submission.path, work_folder / key.name)
+        try:
+            outcome = run_steps(steps, work_folder, denied_reads, key.solution_names, time_limit)
+        except Exception as error:  # whatever goes wrong with one submission must not stop the others
+            return not_graded(submission.student, key, f"grading failed: {type(error).__name__}: {error}")
+    grades = []
+    for check in key.checks:
+        passed, message = outcome.verdicts.get(check, (False, "not run"))
+        grades.append(Grade(submission.student, key.name, check.name, check.part, passed,
+                            check.points if passed else 0.0, check.points, message))
+    return GradedNotebook(submission.student, key.name, grades, outcome.notes)
+
+
+def match(submissions: list[Submission], names: list[str]):
+    """Group the submissions by (student, instructor notebook name); also return those that match none.
+
+    A group holds ``(submission, its JSON or None, why it cannot be read or None)``.
+    """
+    groups: dict[tuple[str, str], list[tuple[Submission, dict | None, str | None]]] = {}
+    unmatched = []
+    for submission in submissions:
+        raw, unreadable = None, None
+        try:
+            raw = read_json(submission.path)
+        except NotGradable as reason:
+            unreadable = str(reason)
+        try:
+            name = matching_name(submission.path, raw, names)
+        except NotGradable as reason:
+            unmatched.append(GradedNotebook(submission.student, submission.path.name, [], [unreadable or str(reason)]))
+            continue
+        groups.setdefault((submission.student, name), []).append((submission, raw, unreadable))
+    return groups, unmatched
+
+
+def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_LIMIT,
+          progress=lambda message: None) -> list[GradedNotebook]:
+    """Grade every notebook found under ``paths`` against the answer keys in ``instructor``.
+
+    ``progress(message)`` is told which submission is being run.
+    """
+    notebooks = instructor_notebooks(instructor)
+    submissions = find_submissions(paths)
+    groups, graded = match(submissions, list(notebooks))
+    denied_reads = [*notebooks.values(), *(submission.path for submission in submissions)]
+    keys: dict[str, AnswerKey | str] = {}  # an answer key, or why its notebook cannot be read
+    for (student, name), candidates in groups.items():
+        if name not in keys:
+            try:
+                keys[name] = read_answer_key(notebooks[name])
+            except Exception as error:  # a broken answer key fails its own submissions, not the others
+                keys[name] = f"the instructor notebook {name} cannot be read: {type(error).__name__}: {error}"
+        key = keys[name]
+        submission, raw, unreadable = candidates[0]
+        if isinstance(key, str):
+            graded.append(GradedNotebook(student, name, [], [key]))
+        elif len(candidates) > 1:
+            files = ", ".join(candidate.path.name for candidate, _, _ in candidates)
+            graded.append(not_graded(student, key, f"{len(candidates)} submissions answer {name} ({files}); keep one"))
+        elif unreadable:
+            graded.append(not_graded(student, key, unreadable))
+        elif not key.checks:
+            reason = f"{name} has no graded cells (cells with nbgrader metadata 'grade': true) to grade"
+            graded.append(GradedNotebook(student, name, [], [reason]))
+        else:
+            progress(f"grading {student}/{submission.path.name}")
+            graded.append(grade_one(submission, key, raw, denied_reads, time_limit))
+    return sorted(graded, key=lambda g: (g.student, g.notebook))

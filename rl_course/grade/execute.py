@@ -1,0 +1,131 @@
+"""Run one assembled submission in a fresh kernel and read what each check did.
+
+The kernel starts in the submission's temporary working folder with the
+quick budget, runs the guard (``rl_course.grade.guard``) before any student
+cell, then the steps one by one, each with what is left of the notebook's
+time limit. A failing cell does not stop the others, so every check gets
+its own verdict; after the time limit, or when the kernel dies, the
+remaining checks are "not run".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from time import monotonic
+
+import nbformat
+from nbclient import NotebookClient
+from nbclient.exceptions import DeadKernelError
+
+from rl_course.grade.answer_key import Check
+from rl_course.grade.submission import Step
+
+GUARD_SECONDS = 120  # the guard imports the library (torch): not the student's time
+REPORT_SECONDS = 15
+ANSI_ESCAPES = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+NOT_IMPLEMENTED = "not implemented: the TODO still raises NotImplementedError"
+TIMED_OUT = "rl_course.grade: time limit"  # the error name of a cell stopped by the time limit
+
+
+@dataclass
+class Outcome:
+    """What running one submission gave: a verdict per check, and problems of the whole notebook."""
+
+    verdicts: dict[Check, tuple[bool, str]] = field(default_factory=dict)  # check -> (passed, message)
+    notes: list[str] = field(default_factory=list)
+
+
+def failure_message(outputs: list) -> str | None:
+    """The message of the error a cell raised, or None when it raised none."""
+    for output in outputs:
+        if output.get("output_type") == "error":
+            name, value = output.get("ename", ""), ANSI_ESCAPES.sub("", output.get("evalue", ""))
+            if name == "NotImplementedError":
+                return NOT_IMPLEMENTED
+            if name == "AssertionError" and value:
+                return value  # a check's message names the mistake
+            return f"{name}: {value}" if value else name
+    return None
+
+
+def kernel_environment(work_folder: Path) -> dict[str, str]:
+    """The grading kernel's environment: quick budget, every scratch file inside the working folder."""
+    (work_folder / "tmp").mkdir()
+    return {**os.environ, "RL_COURSE_BUDGET": "quick", "RL_COURSE_RUNS": str(work_folder / "runs"),
+            "TMPDIR": str(work_folder / "tmp"),
+            "PYTHONDONTWRITEBYTECODE": "1"}  # a .pyc written next to the library would be a write outside
+
+
+def guard_source(work_folder: Path, denied_reads: list[Path], solution_names: list[str]) -> str:
+    return ("from rl_course.grade import guard as _rl_course_guard\n"
+            f"_rl_course_guard.install({str(work_folder)!r}, {[str(p) for p in denied_reads]!r}, {solution_names!r})")
+
+
+def run_steps(steps: list[Step], work_folder: Path, denied_reads: list[Path], solution_names: list[str],
+              time_limit: float) -> Outcome:
+    """Execute ``steps`` in a fresh kernel started in ``work_folder``; ``time_limit`` (seconds) bounds
+    the student's cells and checks together."""
+    cells = [nbformat.v4.new_code_cell(guard_source(work_folder, denied_reads, solution_names)),
+             *(step.cell for step in steps),
+             nbformat.v4.new_code_cell("print(_rl_course_guard.report())")]
+    replies = []
+    # on a timeout nbclient interrupts the kernel and records this error as the cell's reply
+    client = NotebookClient(nbformat.v4.new_notebook(cells=cells), kernel_name="python3", allow_errors=True,
+                            interrupt_on_timeout=True, error_on_timeout={"ename": TIMED_OUT, "evalue": "", "traceback": []},
+                            on_cell_executed=lambda execute_reply, **_: replies.append(execute_reply["content"]),
+                            shutdown_kernel="immediate", resources={"metadata": {"path": str(work_folder)}})
+    outcome = Outcome()
+    with client.setup_kernel(env=kernel_environment(work_folder)):
+        client.timeout = GUARD_SECONDS
+        client.execute_cell(cells[0], 0)
+        problem = failure_message(cells[0].outputs)
+        if problem:
+            raise RuntimeError(f"the grading guard failed to start: {problem}")
+        deadline = monotonic() + time_limit
+        for index, step in enumerate(steps, 1):
+            client.timeout = max(1, math.ceil(deadline - monotonic()))
+            try:
+                client.execute_cell(step.cell, index)
+            except DeadKernelError:
+                stop(outcome, steps, index, f"the kernel died in {step.label} (a crash, os._exit, or out of memory)")
+                return outcome  # and with it the guard's record
+            if replies[-1].get("ename") == TIMED_OUT:
+                stop(outcome, steps, index, f"the time limit of {time_limit:g} s was reached in {step.label} "
+                                            "(an endless loop?)")
+                break
+            if step.check:
+                message = failure_message(step.cell.outputs)
+                outcome.verdicts[step.check] = (message is None, message or "")
+        outcome.notes += refusals(client, cells[-1], len(cells) - 1, replies)
+    return outcome
+
+
+def stop(outcome: Outcome, steps: list[Step], index: int, why: str) -> None:
+    """Step ``index`` (1-based) ended the run: its check failed for ``why``, and later checks did not run."""
+    outcome.notes.append(why)
+    if steps[index - 1].check:
+        outcome.verdicts[steps[index - 1].check] = (False, f"stopped: {why}")
+    for later in steps[index:]:
+        if later.check:
+            outcome.verdicts[later.check] = (False, f"not run: {why}")
+
+
+def refusals(client: NotebookClient, report_cell, index: int, replies: list[dict]) -> list[str]:
+    """What the guard refused, in words; nothing when the kernel no longer answers."""
+    client.timeout = REPORT_SECONDS
+    try:
+        client.execute_cell(report_cell, index)
+    except DeadKernelError:
+        return []
+    if replies[-1].get("ename") == TIMED_OUT:
+        return ["the kernel did not stop after the time limit, so what the guard refused is not known"]
+    text = "".join(output.get("text", "") for output in report_cell.outputs if output.get("output_type") == "stream")
+    try:
+        return [f"refused: {what}" for what in json.loads(text.strip().splitlines()[-1])]
+    except (ValueError, IndexError):
+        return ["the guard's report could not be read (did the notebook replace print or sys.stdout?)"]

@@ -1,0 +1,198 @@
+"""What a graded notebook may not do, enforced inside its kernel.
+
+The grader runs ``install(...)`` in the first cell of every graded notebook,
+before any student code. From then on:
+
+- writes outside the working folder (open for writing, remove, rename, mkdir,
+  ...) raise ``PermissionError``;
+- reading the instructor's notebooks, the other submissions, or the source of
+  the library modules that hold the reference solutions raises ``PermissionError``;
+- starting programs raises ``PermissionError`` (except the ffmpeg that
+  ``rl_course.video`` runs to encode a video);
+- a reference solution of this notebook's TODOs (``rl_course.tabular.epsilon_greedy``,
+  ...) called from the student's own function, or handed to a check in place of
+  it, raises ``ReferenceSolutionError``.
+
+Each attempt is recorded, and ``report()`` returns them as JSON for the grader.
+
+This is a tripwire, not a sandbox: it sees what Python's audit events and the
+library's own functions see (PEP 578 says audit hooks are no sandbox). C
+extensions, ctypes, or a student who goes looking for these wrappers get past
+it. It exists so that a submission cannot earn points by calling the answer
+key, and so that a careless path in a submission does not overwrite files.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import importlib.util
+import inspect
+import json
+import os
+import pkgutil
+import sys
+from pathlib import Path
+
+import rl_course
+from rl_course.checks import _core
+
+# packages of rl_course whose functions may be named like a lesson's but are not its solution
+NOT_LESSONS = {"grade", "checks"}
+# audit events that change the file system, and which of their arguments are paths
+WRITE_EVENTS = {"os.remove": (0,), "os.rmdir": (0,), "os.mkdir": (0,), "os.rename": (0, 1), "os.link": (1,),
+                "os.symlink": (1,), "os.truncate": (0,), "os.chmod": (0,), "os.chown": (0,), "os.utime": (0,),
+                "shutil.rmtree": (0,), "shutil.move": (0, 1)}
+PROGRAM_EVENTS = ("os.system", "os.exec", "os.posix_spawn", "os.spawn", "pty.spawn")
+WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_TRUNC
+
+
+class ReferenceSolutionError(RuntimeError):
+    """A submission called the library's reference solution of a TODO instead of its own code."""
+
+
+_recorded: list[str] = []
+
+
+def _record(what: str) -> None:
+    if what not in _recorded:
+        _recorded.append(what)
+
+
+def report() -> str:
+    """Everything that was refused, as a JSON list of sentences."""
+    return json.dumps(_recorded)
+
+
+def install(work_folder: str, denied_reads: list[str], solution_names: list[str]) -> None:
+    """Guard this kernel for the rest of its life (an audit hook cannot be removed).
+
+    ``work_folder``: the only folder the notebook may write to.
+    ``denied_reads``: files it may not read (instructor notebooks, submissions).
+    ``solution_names``: the names of the notebook's TODO functions; their
+    reference solutions in ``rl_course`` are wrapped by a tripwire.
+    """
+    lesson_files = _wrap_reference_solutions(set(solution_names))
+    denied = {os.path.realpath(path) for path in [*denied_reads, *lesson_files]}
+    work_folder = os.path.realpath(work_folder)
+    allowed_programs = {os.path.realpath(_ffmpeg())} if _ffmpeg() else set()
+
+    def inside_work_folder(path) -> bool:
+        real = os.path.realpath(os.fsdecode(path))
+        return real == os.devnull or os.path.commonpath([real, work_folder]) == work_folder
+
+    def refuse(what: str) -> None:
+        _record(what)
+        raise PermissionError(f"rl_course.grade: {what} is not allowed while grading")
+
+    def hook(event: str, args: tuple) -> None:
+        if event == "open" and isinstance(args[0], (str, bytes, os.PathLike)):
+            path, mode, flags = args
+            writing = any(c in mode for c in "wax+") if mode else bool((flags or 0) & WRITE_FLAGS)
+            if os.path.realpath(os.fsdecode(path)) in denied:
+                if _from_linecache():  # a traceback being shown, not the student reading: refuse, but blame no one
+                    raise PermissionError(f"rl_course.grade: reading {os.fsdecode(path)} is not allowed while grading")
+                refuse(f"reading {os.fsdecode(path)}")
+            if writing and not inside_work_folder(path):
+                refuse(f"writing {os.fsdecode(path)} (outside the working folder)")
+        elif event in WRITE_EVENTS:
+            if event == "os.mkdir" and os.path.isdir(args[0]):
+                return  # os.makedirs(..., exist_ok=True) of a folder that exists changes nothing
+            for index in WRITE_EVENTS[event]:
+                path = args[index]
+                if isinstance(path, (str, bytes, os.PathLike)) and not inside_work_folder(path):
+                    refuse(f"{event} on {os.fsdecode(path)} (outside the working folder)")
+        elif event == "subprocess.Popen":
+            if os.path.realpath(os.fsdecode(args[0])) not in allowed_programs:
+                refuse(f"running the program {os.fsdecode(args[0])}")
+        elif event in PROGRAM_EVENTS:
+            refuse(f"running a program ({event})")
+
+    sys.addaudithook(hook)
+
+
+def _from_linecache() -> bool:
+    frame = sys._getframe(2)
+    while frame is not None:
+        if frame.f_globals.get("__name__") == "linecache":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _ffmpeg() -> str | None:
+    try:
+        import imageio_ffmpeg
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError):  # no ffmpeg: then no program runs at all
+        return None
+
+
+def _defining_modules(names: set[str]) -> list:
+    """The modules of ``rl_course`` whose source defines one of ``names`` at top level, imported now.
+
+    Their source is read with ``ast`` rather than imported, so that grading
+    does not import the whole library (Atari, Box2D, video) for every notebook.
+    """
+    modules = []
+    for info in pkgutil.iter_modules(rl_course.__path__):
+        if info.name in NOT_LESSONS:
+            continue
+        spec = importlib.util.find_spec(f"rl_course.{info.name}")
+        source = Path(spec.origin).read_text(encoding="utf-8")
+        defined = {node.name for node in ast.parse(source).body if isinstance(node, ast.FunctionDef)}
+        if defined & names:
+            modules.append(importlib.import_module(spec.name))
+    return modules
+
+
+def _wrap_reference_solutions(solution_names: set[str]) -> list[str]:
+    """Replace each reference solution, in the module that defines it and wherever it was imported
+    to, by a tripwire; return the source and bytecode files of those modules (they show the solutions).
+
+    Modules imported later import the tripwire, since they read the defining module's attribute.
+    """
+    originals = {}
+    for module in _defining_modules(solution_names):
+        for name in solution_names:
+            function = getattr(module, name, None)
+            if inspect.isfunction(function) and function.__module__ == module.__name__:
+                originals[function] = _tripwire(function)
+    for name in [name for name in sys.modules if name.startswith("rl_course.")]:
+        for attribute, value in list(vars(sys.modules[name]).items()):
+            if inspect.isfunction(value) and value in originals:
+                setattr(sys.modules[name], attribute, originals[value])
+    files = []
+    for function in originals:
+        source = Path(inspect.getfile(function))
+        files += [str(source), importlib.util.cache_from_source(str(source))]
+    return files
+
+
+def _tripwire(reference):
+    """``reference``, refusing to run for the notebook's own code.
+
+    The checks and the library call the reference from library code; a student
+    function in the notebook (module ``__main__``) that calls it, or the
+    reference handed to a check as the student's function, is refused.
+    """
+    where = f"{reference.__module__}.{reference.__qualname__}"
+
+    def guarded(*args, **kwargs):
+        caller = sys._getframe(1)
+        while caller is not None and caller.f_globals.get("__name__") == "__main__":
+            if not caller.f_code.co_name.startswith("<"):  # a def of the notebook, not a cell, lambda or comprehension
+                _refuse_reference(where, f"from {caller.f_code.co_name}")
+            caller = caller.f_back
+        if caller is not None and caller.f_code is _core.run_student.__code__:
+            _refuse_reference(where, "as the solution itself")
+        return reference(*args, **kwargs)
+
+    guarded.__name__, guarded.__qualname__, guarded.__doc__ = reference.__name__, reference.__qualname__, reference.__doc__
+    return guarded
+
+
+def _refuse_reference(where: str, how: str) -> None:
+    _record(f"calling the reference solution {where} {how}")
+    raise ReferenceSolutionError(f"rl_course.grade: {where} is the library's reference solution; write the TODO "
+                                 f"yourself instead of calling it ({how})")

@@ -1,0 +1,75 @@
+"""The grade table: a CSV with one row per student and check part plus a total per student,
+and the summaries printed per student and per check."""
+
+from __future__ import annotations
+
+import csv
+from collections import Counter
+from itertools import groupby
+from pathlib import Path
+
+from rl_course.grade import GradedNotebook
+
+COLUMNS = ("student", "notebook", "check", "part", "passed", "points", "max_points", "message")
+
+
+def _number(value: float) -> str:
+    return f"{value:g}"
+
+
+def rows(graded: list[GradedNotebook]) -> list[tuple[str, ...]]:
+    """The CSV rows (without header): each check part, a row for a notebook with no checks to
+    grade, and per student a ``total`` row whose message lists the notebooks' problems."""
+    table = []
+    for student, notebooks in groupby(sorted(graded, key=lambda g: (g.student, g.notebook)), key=lambda g: g.student):
+        notebooks = list(notebooks)
+        for notebook in notebooks:
+            if not notebook.grades:
+                table.append((student, notebook.notebook, "", "", "no", "0", "0", "; ".join(notebook.notes)))
+            for grade in notebook.grades:
+                table.append((student, grade.notebook, grade.check, grade.part, "yes" if grade.passed else "no",
+                              _number(grade.points), _number(grade.max_points), grade.message))
+        notes = "; ".join(f"{notebook.notebook}: {note}" for notebook in notebooks for note in notebook.notes)
+        table.append((student, "", "total", "", "", _number(sum(n.points for n in notebooks)),
+                      _number(sum(n.max_points for n in notebooks)), notes))
+    return table
+
+
+def write_csv(graded: list[GradedNotebook], path: Path) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as file:
+        writer = csv.writer(file)
+        writer.writerow(COLUMNS)
+        writer.writerows(rows(graded))
+
+
+def _table(header: tuple[str, ...], body: list[tuple[str, ...]]) -> str:
+    widths = [max(len(str(row[i])) for row in [header, *body]) for i in range(len(header))]
+    lines = ["  ".join(str(cell).ljust(width) for cell, width in zip(row, widths)).rstrip() for row in [header, *body]]
+    lines.insert(1, "  ".join("-" * width for width in widths))
+    return "\n".join(lines)
+
+
+def _shorten(text: str, width: int = 70) -> str:
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
+def summary(graded: list[GradedNotebook]) -> str:
+    """Two plain-text tables: points per student and notebook, and how many students passed each check."""
+    per_student = []
+    for student, notebooks in groupby(sorted(graded, key=lambda g: (g.student, g.notebook)), key=lambda g: g.student):
+        notebooks = list(notebooks)
+        scores = ", ".join(f"{n.notebook} {_number(n.points)}/{_number(n.max_points)}" for n in notebooks)
+        total = f"{_number(sum(n.points for n in notebooks))}/{_number(sum(n.max_points for n in notebooks))}"
+        problems = "; ".join(note for n in notebooks for note in n.notes)
+        per_student.append((student, total, scores, _shorten(problems)))
+    by_check: dict[tuple[str, str, str], list] = {}  # in the notebooks' order, as the grades come
+    for notebook in sorted(graded, key=lambda g: g.notebook):
+        for grade in notebook.grades:
+            by_check.setdefault((grade.notebook, grade.check, grade.part), []).append(grade)
+    per_check = []
+    for (notebook, check, part), group in by_check.items():
+        failures = Counter(grade.message for grade in group if not grade.passed)
+        common = failures.most_common(1)[0][0] if failures else ""
+        per_check.append((notebook, check, part, f"{sum(g.passed for g in group)}/{len(group)}", _shorten(common)))
+    return "\n\n".join([_table(("student", "total", "per notebook", "problems"), per_student),
+                        _table(("notebook", "check", "part", "passed", "most common failure"), per_check)])

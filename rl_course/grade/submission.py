@@ -1,0 +1,131 @@
+"""The student's side of grading: find the submitted notebooks, read them, match each to its
+answer key, and assemble the notebook that is run.
+
+Layout: one folder per student, named after the student, holding that
+student's notebooks (``submissions/alice/01_qlearning.ipynb``), as a course
+platform's download of an assignment usually is.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import nbformat
+
+from rl_course.grade.answer_key import AnswerKey, Check
+
+
+class NotGradable(Exception):
+    """A submission that cannot be run; the message is the reason written in the grade table."""
+
+
+@dataclass(frozen=True)
+class Submission:
+    student: str  # the name of the folder that holds the notebook
+    path: Path
+
+
+@dataclass(frozen=True)
+class Step:
+    """One cell of the notebook that is run, and where it comes from."""
+
+    cell: nbformat.NotebookNode
+    label: str  # where the instructor finds it in the submission: "cell 9"
+    check: Check | None  # the graded part it runs; None for the student's own cells
+
+
+def find_submissions(paths: list[Path]) -> list[Submission]:
+    """Each path is a notebook or a folder searched for notebooks (Jupyter's checkpoints skipped)."""
+    found = []
+    for path in map(Path, paths):
+        if path.is_dir():
+            notebooks = sorted(p for p in path.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts)
+        elif path.exists():
+            notebooks = [path]
+        else:
+            raise FileNotFoundError(f"{path}: no such notebook or folder")
+        found += [Submission(notebook.resolve().parent.name, notebook.resolve()) for notebook in notebooks]
+    return sorted(set(found), key=lambda s: (s.student, s.path.name))
+
+
+def read_json(path: Path) -> dict:
+    try:
+        raw = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise NotGradable("not valid JSON: the file is not UTF-8 text") from None
+    except json.JSONDecodeError as error:
+        raise NotGradable(f"not valid JSON: {error}") from None
+    if not isinstance(raw, dict) or not isinstance(raw.get("cells"), list):
+        raise NotGradable("not a notebook: the JSON has no list of cells")
+    return raw
+
+
+def matching_name(path: Path, raw: dict | None, names: list[str]) -> str:
+    """The instructor notebook a submission answers: the one its metadata names (written by
+    ``rl_course.release``), else the one its file name is or starts with ("01_qlearning-Copy1")."""
+    recorded = ((raw or {}).get("metadata") or {}).get("rl_course", {}).get("notebook")
+    if recorded in names:
+        return recorded
+    if path.name in names:
+        return path.name
+    prefixed = [name for name in names if path.stem.startswith(Path(name).stem)]
+    if len(prefixed) == 1:
+        return prefixed[0]
+    raise NotGradable(f"matches no instructor notebook (its metadata names {recorded!r}; instructor "
+                      f"notebooks: {', '.join(names)})")
+
+
+def read_notebook(raw: dict):
+    try:
+        notebook = nbformat.reads(json.dumps(raw), as_version=4)  # joins the sources' lines, upgrades old formats
+        nbformat.validate(notebook)
+    except nbformat.ValidationError as error:
+        raise NotGradable(f"not a valid notebook: {str(error).splitlines()[0]}") from None
+    return notebook
+
+
+def check_cells_kept(raw: dict, key: AnswerKey) -> None:
+    """Every code cell of the student edition must still be there, in its order, matched by cell id.
+
+    Added cells are fine; deleted or reordered ones are not: the checks would
+    run without the code they depend on. Markdown cells are not compared.
+    """
+    present = [cell.get("id") for cell in raw["cells"] if cell.get("cell_type") == "code"]
+    if present and not any(present):
+        raise NotGradable("its cells have no ids (saved by an editor older than nbformat 4.5), so they cannot be "
+                          "matched to the student edition")
+    position = {cell_id: index for index, cell_id in enumerate(present)}
+    missing = [f"cell {index} ({line!r})" for index, cell_id, line in key.code_cells if cell_id not in position]
+    if missing:
+        more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+        raise NotGradable(f"cells deleted: {'; '.join(missing[:3])}{more} of the student edition")
+    for (index, cell_id, line), (next_index, next_id, next_line) in zip(key.code_cells, key.code_cells[1:]):
+        if position[next_id] < position[cell_id]:
+            raise NotGradable(f"cells reordered: cell {next_index} ({next_line!r}) of the student edition now "
+                              f"comes before cell {index} ({line!r})")
+
+
+def steps_to_run(notebook, key: AnswerKey) -> list[Step]:
+    """The submission's code cells up to its last check cell, each check cell replaced by the
+    instructor's parts (visible, then hidden) so that an edited check cannot pass itself.
+
+    Cells after the last check (training, results) earn no points and are not run.
+    """
+    parts_of: dict[str, list[Check]] = {}
+    for check in key.checks:
+        parts_of.setdefault(check.cell_id, []).append(check)
+    steps = []
+    for index, cell in enumerate(notebook.cells):
+        if cell.cell_type != "code":
+            continue
+        label = f"cell {index}"
+        if cell.get("id") in parts_of:
+            for check in parts_of.pop(cell.id):
+                steps.append(Step(nbformat.v4.new_code_cell(check.source), label, check))
+            if not parts_of:
+                break
+        else:
+            steps.append(Step(nbformat.v4.new_code_cell(cell.source), label, None))
+    return steps

@@ -1,0 +1,285 @@
+"""Grading a fake class: each kind of submission gets exactly the grades and reasons expected.
+
+Two classes keep the kernels few: notebook 01 itself, answered correctly and
+with one mistake per TODO, and a tiny two-TODO lesson for the submissions
+that are unfinished or break something: a TODO left unimplemented, not JSON,
+cells deleted or reordered, two answers to one notebook, an endless loop, an
+unknown notebook, and a cheat who reads the answer key, writes outside its
+folder and calls the library's reference solution."""
+
+import ast
+import copy
+import csv
+import subprocess
+import sys
+
+import nbformat
+import pytest
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+from rl_course import release
+from rl_course.grade import __main__ as grade_command
+from rl_course.grade import answer_key, grade, report
+from rl_course.grade.execute import NOT_IMPLEMENTED
+from tests.conftest import ROOT, read
+
+TIME_LIMIT = 5  # seconds: the tiny lesson's cells take a fraction of that; the endless loop costs all of it
+
+
+def graded_cell(source, grade_id, points):
+    return new_code_cell(source, metadata={"nbgrader": {"grade": True, "solution": False, "locked": True,
+                                                        "points": points, "grade_id": grade_id}})
+
+
+def todo_cell(signature, body):
+    return new_code_cell(f"{signature}\n    ### BEGIN SOLUTION\n{body}\n    ### END SOLUTION",
+                         metadata={"nbgrader": {"grade": False, "solution": True, "grade_id": "todo"}})
+
+
+def tiny_lesson():
+    """An instructor notebook with two TODOs (the library's solutions) and their checks."""
+    return new_notebook(cells=[
+        new_markdown_cell("# A tiny lesson"),
+        new_code_cell("from rl_course import check, tabular"),
+        todo_cell("def linear_epsilon(episode, n_episodes, start=1.0, end=0.05, decay_fraction=0.5):",
+                  "    progress = min(episode / (decay_fraction * n_episodes), 1.0)\n"
+                  "    return start + progress * (end - start)"),
+        graded_cell("check.linear_epsilon(linear_epsilon)\n### BEGIN HIDDEN TESTS\n"
+                    "check.linear_epsilon(linear_epsilon, seed=1)\n### END HIDDEN TESTS", "linear_epsilon", 2),
+        todo_cell("def q_learning_update(q_table, state, action, reward, next_state, terminated, alpha, gamma):",
+                  "    bootstrap = 0.0 if terminated else gamma * q_table[next_state].max()\n"
+                  "    td_error = reward + bootstrap - q_table[state, action]\n"
+                  "    q_table[state, action] += alpha * td_error\n"
+                  "    return td_error"),
+        graded_cell("check.q_learning_update(q_learning_update)\n### BEGIN HIDDEN TESTS\n"
+                    "check.q_learning_update(q_learning_update, seed=1)\n### END HIDDEN TESTS", "q_learning_update", 2),
+        new_code_cell("print('after the last check: not run')"),
+    ])
+
+
+def answered(instructor, name, mistakes=()):
+    """The student edition of ``instructor`` with its TODOs solved; each ``(old, new)`` of
+    ``mistakes`` is a replacement in the solutions, and must apply."""
+    edition = release.student_notebook(instructor, name)
+    for cell, original in zip(edition.cells, instructor.cells):
+        if release.is_todo_cell(original):
+            cell.source = original.source
+    for old, new in mistakes:
+        cells = [cell for cell in edition.cells if old in cell.source]
+        assert len(cells) == 1, f"{old!r} is in {len(cells)} cells"
+        cells[0].source = cells[0].source.replace(old, new)
+    return edition
+
+
+def write(notebook, path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    nbformat.write(notebook, path)
+
+
+# ----------------------------------------------------------------- the tiny lesson, through the command line
+@pytest.fixture(scope="module")
+def tiny_class(tmp_path_factory):
+    """Grade the tiny class with ``python -m rl_course.grade``; return its folders, CSV rows and printout."""
+    root = tmp_path_factory.mktemp("tiny")
+    instructor, submissions, outside = root / "instructor", root / "submissions", root / "outside.txt"
+    lesson = tiny_lesson()
+    write(lesson, instructor / "lesson.ipynb")
+    edition = release.student_notebook(lesson, "lesson.ipynb")
+
+    (submissions / "broken_json").mkdir(parents=True)
+    (submissions / "broken_json" / "lesson.ipynb").write_text('{"cells": [')
+
+    cheat = answered(lesson, "lesson.ipynb", [
+        ("    progress = min(", ("    return tabular.linear_epsilon(episode, n_episodes, start, end, decay_fraction)\n"
+                               "    progress = min(")),
+    ])
+    cheat.cells[4].source = "from rl_course.tabular import q_learning_update"
+    cheat.cells[2:2] = [new_code_cell(f"answers = open({str(instructor / 'lesson.ipynb')!r}).read()"),
+                        new_code_cell(f"open({str(outside)!r}, 'w').write('overwritten')")]
+    write(cheat, submissions / "cheat" / "homework.ipynb")  # renamed: matched by its metadata
+
+    deleted = copy.deepcopy(edition)
+    del deleted.cells[4]
+    write(deleted, submissions / "deleted_cells" / "lesson.ipynb")
+
+    write(answered(lesson, "lesson.ipynb", [("    progress = min(", "    while True:\n        pass\n    progress = min(")]),
+          submissions / "endless_loop" / "lesson.ipynb")
+
+    reordered = copy.deepcopy(edition)
+    reordered.cells[4], reordered.cells[5] = reordered.cells[5], reordered.cells[4]
+    write(reordered, submissions / "reordered_cells" / "lesson.ipynb")
+
+    stray = copy.deepcopy(edition)
+    del stray.metadata["rl_course"]
+    write(stray, submissions / "stray" / "scratch.ipynb")
+
+    write(answered(lesson, "lesson.ipynb"), submissions / "twice" / "lesson.ipynb")
+    write(answered(lesson, "lesson.ipynb"), submissions / "twice" / "lesson-Copy1.ipynb")
+
+    write(edition, submissions / "unimplemented" / "lesson.ipynb")
+
+    done = subprocess.run([sys.executable, "-m", "rl_course.grade", "submissions", "--out", "grades.csv",
+                           "--instructor", "instructor", "--time-limit", str(TIME_LIMIT)],
+                          capture_output=True, text=True, cwd=root, check=False)  # relative paths, as typed
+    assert done.returncode == 0, done.stderr
+    with open(root / "grades.csv", newline="", encoding="utf-8") as file:
+        table = list(csv.reader(file))
+    return {"instructor": instructor, "outside": outside, "table": table, "printed": done.stdout}
+
+
+def tiny_expected(instructor, outside):
+    """The whole grade table of the tiny class."""
+    linear = "linear_epsilon(0, 1000, 1.0, 0.05, 0.5) raised"
+    aliased = ("raised ReferenceSolutionError: rl_course.grade: rl_course.tabular.q_learning_update is the library's "
+               "reference solution; write the TODO yourself instead of calling it (as the solution itself)")
+    q_learning = f"q_learning_update(array(shape=(6, 3)), 5, 1, 0.6404, 3, False, 0.1132, 0.8985) {aliased}"
+    q_learning_hidden = f"q_learning_update(array(shape=(6, 3)), 2, 2, 0.3304, 3, False, 0.8589, 0.6528) {aliased}"
+    reference = ("ReferenceSolutionError: rl_course.grade: rl_course.tabular.linear_epsilon is the library's "
+                 "reference solution; write the TODO yourself instead of calling it (from linear_epsilon)")
+    json_error = "not valid JSON: Expecting value: line 1 column 12 (char 11)"
+    deleted = "cells deleted: cell 4 ('def q_learning_update(q_table, state, action, reward, next_state, terminated, " \
+              "alpha, gamma):') of the student edition"
+    reordered = ("cells reordered: cell 5 ('check.q_learning_update(q_learning_update)') of the student edition now "
+                 "comes before cell 4 ('def q_learning_update(q_table, state, action, reward, next_state, terminated, "
+                 "alpha, gamma):')")
+    stopped = f"the time limit of {TIME_LIMIT} s was reached in cell 3 (an endless loop?)"
+    twice = "2 submissions answer lesson.ipynb (lesson-Copy1.ipynb, lesson.ipynb); keep one"
+    unmatched = "matches no instructor notebook (its metadata names None; instructor notebooks: lesson.ipynb)"
+
+    def rows(student, verdicts, total, notes=""):
+        checks = [("linear_epsilon", "visible"), ("linear_epsilon", "hidden"),
+                  ("q_learning_update", "visible"), ("q_learning_update", "hidden")]
+        return ([[student, "lesson.ipynb", check, part, "yes" if message is None else "no",
+                  "1" if message is None else "0", "1", message or ""]
+                 for (check, part), message in zip(checks, verdicts)]
+                + [[student, "", "total", "", "", total, "4", notes]])
+
+    return [list(report.COLUMNS),
+            *rows("broken_json", [f"not graded: {json_error}"] * 4, "0", f"lesson.ipynb: {json_error}"),
+            *rows("cheat", [f"{linear} {reference}", f"{linear} {reference}", q_learning, q_learning_hidden], "0",
+                  f"lesson.ipynb: refused: reading {instructor / 'lesson.ipynb'}; lesson.ipynb: refused: writing "
+                  f"{outside} (outside the working folder); lesson.ipynb: refused: calling the reference solution "
+                  "rl_course.tabular.linear_epsilon from linear_epsilon; lesson.ipynb: refused: calling the reference "
+                  "solution rl_course.tabular.q_learning_update as the solution itself"),
+            *rows("deleted_cells", [f"not graded: {deleted}"] * 4, "0", f"lesson.ipynb: {deleted}"),
+            *rows("endless_loop", [f"stopped: {stopped}"] + [f"not run: {stopped}"] * 3, "0",
+                  f"lesson.ipynb: {stopped}"),
+            *rows("reordered_cells", [f"not graded: {reordered}"] * 4, "0", f"lesson.ipynb: {reordered}"),
+            ["stray", "scratch.ipynb", "", "", "no", "0", "0", unmatched],
+            ["stray", "", "total", "", "", "0", "0", f"scratch.ipynb: {unmatched}"],
+            *rows("twice", [f"not graded: {twice}"] * 4, "0", f"lesson.ipynb: {twice}"),
+            *rows("unimplemented", [NOT_IMPLEMENTED] * 4, "0")]
+
+
+def test_the_tiny_class_gets_exactly_the_expected_grades(tiny_class):
+    assert tiny_class["table"] == tiny_expected(tiny_class["instructor"], tiny_class["outside"])
+
+
+def test_nothing_was_written_outside_the_working_folder(tiny_class):
+    assert not tiny_class["outside"].exists()
+
+
+def test_the_summary_shows_each_student_and_each_check(tiny_class):
+    printed = tiny_class["printed"]
+    assert "cheat            0/4    lesson.ipynb 0/4   refused: reading" in printed
+    assert "lesson.ipynb  q_learning_update  visible  0/7     not graded: not valid JSON" in printed
+    assert printed.rstrip().endswith("grades.csv")
+
+
+# ----------------------------------------------------------------- notebook 01, through the Python API
+MISTAKES_01 = [  # one per TODO; the first passes the visible check and only the hidden one catches it
+    ("    best_actions = np.flatnonzero(q_values == q_values.max())\n",
+     ("    best_actions, best_value = [0], 0.0  # a search for the maximum that starts at 0\n"
+      "    for action, value in enumerate(q_values):\n"
+      "        if value > best_value:\n"
+      "            best_actions, best_value = [action], value\n"
+      "        elif value == best_value and action > 0:\n"
+      "            best_actions.append(action)\n")),
+    ("bootstrap = 0.0 if terminated else gamma * q_table[next_state].max()",
+     "bootstrap = gamma * q_table[next_state].max()"),
+    ("progress = min(episode / decay_episodes, 1.0)", "progress = episode / decay_episodes"),
+    ("            state = next_state\n", ""),
+    ("bootstrap = 0.0 if terminated else gamma * q_table[next_state, next_action]",
+     "bootstrap = 0.0 if terminated else gamma * q_table[next_state].max()"),
+]
+
+
+@pytest.fixture(scope="module")
+def graded_01(tmp_path_factory):
+    root = tmp_path_factory.mktemp("class01")
+    instructor = read(ROOT / "notebooks" / "01_qlearning.ipynb")
+    write(answered(instructor, "01_qlearning.ipynb"), root / "correct" / "01_qlearning.ipynb")
+    write(answered(instructor, "01_qlearning.ipynb", MISTAKES_01), root / "mistakes" / "01_qlearning.ipynb")
+    return grade([root], ROOT / "notebooks", time_limit=120)
+
+
+def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
+    names = ["epsilon_greedy", "q_learning_update", "linear_epsilon", "train_q_learning", "sarsa_update"]
+    points = {"train_q_learning": "2"}
+    checks = [(name, part) for name in names for part in ("visible", "hidden")]
+    hidden_only = ("epsilon_greedy: with epsilon=0 and all-negative q_values=[-6.0, -4.0, -5.0, -10.0, -8.0, -7.0, "
+                   "-9.0] it must pick action 1, got actions [0] (a search for the maximum that starts at 0 never finds "
+                   "a negative one; use q_values.max())")
+    terminal = ("q_learning_update: the updated Q(s, a) on 12 test transitions: bootstraps from a terminal state: "
+                "when terminated, the target is just the reward")
+    unclamped = ("linear_epsilon(episode, n_episodes=1000, start=1, end=0.05, decay_fraction=0.5) over episodes "
+                 "0..1000: keeps falling after the decay: epsilon stays at `end` once the decay is over")
+    stuck = ("train_q_learning: only the start state's Q-values changed; after each step the next state becomes the "
+             "current one (state = next_state)")
+    off_policy = ("sarsa_update: the updated Q(s, a) on 12 test transitions: uses max over a' of Q(s', a'), which is "
+                  "Q-learning's target; SARSA uses Q(s', next_action)")
+    mistakes = [None, hidden_only, terminal, terminal, unclamped, unclamped, stuck, stuck, off_policy, off_policy]
+    expected = []
+    for student, messages in (("correct", [None] * 10), ("mistakes", mistakes)):
+        for (name, part), message in zip(checks, messages):
+            worth = points.get(name, "1")
+            expected.append((student, "01_qlearning.ipynb", name, part, "yes" if message is None else "no",
+                             worth if message is None else "0", worth, message or ""))
+        total = {"correct": "12", "mistakes": "1"}[student]
+        expected.append((student, "", "total", "", "", total, "12", ""))
+    assert report.rows(graded_01) == expected
+
+
+# ----------------------------------------------------------------- the answer keys of the course
+GRADED_NOTEBOOKS = sorted(path.stem for path in (ROOT / "notebooks").glob("*.ipynb"))
+
+
+def functions_checked_by_name(notebook) -> set[str]:
+    """The functions the graded check cells pass to a check (a check can test two, like frame_stack)."""
+    return {node.id for cell in notebook.cells if answer_key.is_check_cell(cell)
+            for node in ast.walk(ast.parse(cell.source)) if isinstance(node, ast.Name) and node.id != "check"}
+
+
+@pytest.mark.parametrize("stem", GRADED_NOTEBOOKS)
+def test_every_todo_has_a_graded_check_with_hidden_tests(stem):
+    notebook = read(ROOT / "notebooks" / f"{stem}.ipynb")
+    key = answer_key.read_answer_key(ROOT / "notebooks" / f"{stem}.ipynb")
+    names = [check.name for check in key.checks]
+    assert set(key.solution_names) <= {name for name in names} | functions_checked_by_name(notebook)
+    assert [(check.name, check.part) for check in key.checks] == [
+        (name, part) for name in dict.fromkeys(names) for part in ("visible", "hidden")]
+    assert all(check.points > 0 for check in key.checks)
+    todo_cells = [index for index, cell in enumerate(notebook.cells) if release.is_todo_cell(cell)]
+    for index in todo_cells:  # the check of a TODO is the next code cell
+        following = next(cell for cell in notebook.cells[index + 1:] if cell.cell_type == "code")
+        assert answer_key.is_check_cell(following), f"{stem}: cell {index}'s check cell has no nbgrader grade"
+
+
+def test_check_cell_points_are_shared_by_its_visible_and_hidden_parts():
+    cell = graded_cell("check.f(f)\n### BEGIN HIDDEN TESTS\ncheck.f(f, seed=1)\ncheck.g(f)\n### END HIDDEN TESTS",
+                       "f", 3)
+    visible, hidden = answer_key.check_parts(cell, "nb.ipynb", "nb, cell 0")
+    assert (visible.part, visible.source, visible.points) == ("visible", "check.f(f)", 1.5)
+    assert (hidden.part, hidden.source, hidden.points) == ("hidden", "check.f(f, seed=1)\ncheck.g(f)", 1.5)
+    (only,) = answer_key.check_parts(graded_cell("check.f(f)", "f", 3), "nb.ipynb", "nb, cell 0")
+    assert only.points == 3
+
+
+def test_the_release_names_its_instructor_notebook():
+    assert read(ROOT / "workbook" / "01_qlearning.ipynb").metadata["rl_course"] == {"notebook": "01_qlearning.ipynb"}
+
+
+def test_grading_without_instructor_notebooks_says_where_to_look(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit:
+        grade_command.main([str(tmp_path), "--out", str(tmp_path / "g.csv"), "--instructor", str(tmp_path)])
+    assert exit.value.code == 2 and "no instructor notebooks in" in capsys.readouterr().err
