@@ -19,3 +19,18 @@ def test_buffers_benchmark_prints_a_table_and_its_json_figures():
     assert {"bytes_per_transition", "sample_us", "sb3_sample_us", "sample_ratio"} <= set(figures)
     assert figures["bytes_per_transition"] <= 7800  # memory is a property of the layout, not a timing
     assert any("FrameReplayBuffer" in line for line in lines)
+
+
+def test_runs_benchmark_times_each_long_run():
+    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "runs", "--updates", "1"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert [row["entry"] for row in figures["runs"]] == ["pong-dqn", "bipedal-td3", "carracing-td3"]
+    assert all(row["update_ms"] > 0 and row["estimated_run_hours"] > 0 for row in figures["runs"])
+
+
+def test_runs_benchmark_refuses_zero_threads():
+    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "runs", "--threads", "0"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert done.returncode == 2 and "--threads and --updates must be at least 1" in done.stderr

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = {"buffers": "rl_course.bench.buffers", "cartpole": "rl_course.bench.cartpole"}
+BENCHMARKS = {"buffers": "rl_course.bench.buffers", "cartpole": "rl_course.bench.cartpole",
+              "runs": "rl_course.bench.runs"}
 
 
 def main(argv: list[str] | None = None) -> None:

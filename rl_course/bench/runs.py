@@ -1,0 +1,71 @@
+"""What the long runs cost on this machine: environment steps and learning steps per second.
+
+    python -m rl_course.bench runs [--threads 1] [--updates 20]
+
+For each long registry entry (``pong-dqn``, ``bipedal-td3``, ``carracing-td3``)
+this builds the entry's agent, fills its replay memory with random steps,
+then times agent steps (the network's action, without exploration, plus the
+environment with the entry's preprocessing) and learning steps (``agent.update()`` at the
+entry's batch size). The last column estimates the run's cost from both.
+Run it on an otherwise idle machine: the figures are wall-clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import torch
+
+from rl_course import dqn, pretrained, td3
+
+BUILDERS = {"dqn": dqn.build_dqn_agent, "td3": lambda env, h, steps, seed: td3.build_td3_agent(env, h, seed)}
+ENTRIES = ("pong-dqn", "bipedal-td3", "carracing-td3")
+
+
+def measure(name: str, updates: int, agent_steps: int = 200) -> dict:
+    entry = pretrained.entry_of(name)
+    h = dict(entry["hyperparameters"], buffer_size=2_000)
+    env = pretrained.make_env(entry, **entry.get("train_env_kwargs", {}))
+    agent = BUILDERS[entry["algorithm"]](env, h, entry["steps"], 0)
+    observation, _ = env.reset(seed=0)
+    started = time.perf_counter()
+    for _ in range(agent_steps):
+        with torch.no_grad():
+            action = agent.decide_agent_actions(observation, exploring=False)  # always through the network
+        next_observation, reward, terminated, truncated, _ = env.step(action)
+        agent.replay_buffer.add(observation, action, reward, next_observation, terminated, truncated)
+        observation = env.reset()[0] if terminated or truncated else next_observation
+    step_seconds = (time.perf_counter() - started) / agent_steps
+    agent.update()  # the first call builds the kernels' caches: not timed
+    started = time.perf_counter()
+    for i in range(updates):
+        agent.total_time_step = i + 1  # TD3's actor steps on every other call, as in training
+        agent.update()
+    update_seconds = (time.perf_counter() - started) / updates
+    run_hours = entry["steps"] * (step_seconds + update_seconds / h["update_every"]) / 3600
+    return {"entry": name, "agent_step_ms": round(1000 * step_seconds, 2), "update_ms": round(1000 * update_seconds, 1),
+            "steps": entry["steps"], "estimated_run_hours": round(run_hours, 1)}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m rl_course.bench runs", description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default %(default)s)")
+    parser.add_argument("--updates", type=int, default=20, help="learning steps timed per entry")
+    args = parser.parse_args(argv)
+    if args.threads < 1 or args.updates < 1:
+        parser.error("--threads and --updates must be at least 1")
+    torch.set_num_threads(args.threads)
+    print(f"{'entry':<16}{'agent step':>12}{'update':>12}{'steps':>10}{'estimated run':>16}  ({args.threads} thread(s))")
+    rows = []
+    for name in ENTRIES:
+        row = measure(name, args.updates)
+        print(f"{name:<16}{row['agent_step_ms']:>9.2f} ms{row['update_ms']:>9.1f} ms{row['steps']:>10,}"
+              f"{row['estimated_run_hours']:>14.1f} h", flush=True)
+        rows.append(row)
+    print(json.dumps({"threads": args.threads, "runs": rows}))
+
+
+if __name__ == "__main__":
+    main()
