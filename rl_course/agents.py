@@ -160,7 +160,7 @@ class Agent(ABC):
                 self.eval_seconds += started - evaluation_started
             if terminated or truncated:
                 self.metrics.log(self.total_time_step, episode_return=episode_return, episode_length=episode_length)
-                bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}")
+                bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}", refresh=False)
                 self.episode += 1
                 if checkpoint_path and checkpoint_every and self.total_time_step - last_checkpoint >= checkpoint_every:
                     self.save_checkpoint(checkpoint_path)

@@ -193,3 +193,11 @@ class FallPenalty(gym.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         fell = terminated and reward == -100.0
         return observation, self.penalty if fell else reward, terminated, truncated, info
+
+
+def make_bipedal(hardcore: bool = False, fall_penalty: float | None = None, **make_kwargs) -> gym.Env:
+    """BipedalWalker-v3 (``hardcore``: with stumps, pits and stairs); ``fall_penalty`` replaces the -100
+    for falling (``FallPenalty``) to train on a custom reward; ``None`` keeps the task's own, for evaluation.
+    """
+    env = gym.make("BipedalWalker-v3", hardcore=hardcore, **make_kwargs)
+    return env if fall_penalty is None else FallPenalty(env, fall_penalty)

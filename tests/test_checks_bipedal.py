@@ -113,3 +113,19 @@ def test_the_round_trip_catches_a_save_of_the_wrong_network(capsys):
         next(wrong.target_actor_net.parameters()).add_(1.0)
     with pytest.raises(AssertionError, match="actor_net.body.0.weight did not load back"):
         check.saved_agent_round_trip(wrong)
+
+
+def test_the_full_runs_train_on_their_fall_penalty_and_evaluate_on_the_task_reward():
+    from rl_course import pretrained
+    for name, penalty in (("bipedal-td3", -10.0), ("bipedal-td3-fall100", -100.0)):
+        entry = pretrained.entry_of(name)
+        rewards = {}
+        for role, kwargs in (("train", entry.get("train_env_kwargs", {})), ("eval", {})):
+            env = pretrained.make_env(entry, **kwargs)
+            env.reset(seed=0)
+            while True:  # full torque on every joint: the walker falls within a few hundred steps
+                _, reward, terminated, truncated, _ = env.step(np.ones(4, dtype=np.float32))
+                if terminated or truncated:
+                    rewards[role] = reward
+                    break
+        assert rewards == {"train": penalty, "eval": -100.0}, name

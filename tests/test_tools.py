@@ -193,6 +193,7 @@ def test_reward_wrappers_pass_the_checker_and_penalise_only_termination():
 
 def tiny_td3_entry():
     entry = json.loads(json.dumps(pretrained.entry_of("bipedal-td3")))  # a deep copy
+    del entry["env_maker"], entry["train_env_kwargs"]
     entry.update(env_id="Pendulum-v1", steps=400, eval_every=100, eval_episodes=1, checkpoint_every=200,
                  weights="tiny.pt", file="tiny.npz",
                  network={"obs_dim": 3, "action_low": [-2.0], "action_high": [2.0], "hidden": [8]})

@@ -28,7 +28,7 @@ import torch
 from rl_course import ddpg, dqn, tabular, td3
 from rl_course.checkpoints import atomic_write
 from rl_course.evaluation import Evaluation, evaluate
-from rl_course.envs import make_atari, make_carracing
+from rl_course.envs import make_atari, make_bipedal, make_carracing
 from rl_course.networks import Actor, NatureCNN, PixelActor, QNetwork
 
 FOLDER = Path(__file__).resolve().parent
@@ -40,12 +40,14 @@ NETWORKS = {"QNetwork": QNetwork, "NatureCNN": NatureCNN, "Actor": Actor, "Pixel
 
 
 def make_env(entry: dict, **kwargs) -> gym.Env:
-    """The environment of a registry entry: ``gym.make``, or a course maker (``"atari"``) with its arguments."""
+    """The environment of a registry entry: ``gym.make``, or a course maker (``"atari"``, ...) with its arguments."""
     env_kwargs = {**entry.get("env_kwargs", {}), **kwargs}
     if entry.get("env_maker") == "atari":
         return make_atari(entry["env_id"], **env_kwargs)
     if entry.get("env_maker") == "carracing":
         return make_carracing(**env_kwargs)
+    if entry.get("env_maker") == "bipedal":
+        return make_bipedal(**env_kwargs)
     return gym.make(entry["env_id"], **env_kwargs)
 
 
