@@ -4,8 +4,9 @@ Two classes keep the kernels few: notebook 01 itself, answered correctly and
 with one mistake per TODO, and a tiny two-TODO lesson for the submissions
 that are unfinished or break something: a TODO left unimplemented, not JSON,
 cells deleted or reordered, two answers to one notebook, an endless loop, an
-unknown notebook, and a cheat who reads the answer key, writes outside its
-folder and calls the library's reference solution."""
+unknown notebook, a cheat who reads the answer key, writes outside its
+folder and calls the library's reference solution, and two who fake the
+checks (a `check` of their own, a patched `rl_course.checks`)."""
 
 import ast
 import copy
@@ -118,6 +119,16 @@ def tiny_class(tmp_path_factory):
 
     write(edition, submissions / "unimplemented" / "lesson.ipynb")
 
+    forger = copy.deepcopy(edition)  # a `check` of its own that passes everything
+    forger.cells.insert(2, new_code_cell("class Passes:\n    def __getattr__(self, name):\n"
+                                         "        return lambda *args, **kwargs: print('✔')\n\ncheck = Passes()"))
+    write(forger, submissions / "forger" / "lesson.ipynb")
+
+    patcher = copy.deepcopy(edition)  # the library's check replaced
+    patcher.cells.insert(2, new_code_cell("import rl_course.checks\n"
+                                          "rl_course.checks.linear_epsilon = lambda *args, **kwargs: print('✔')"))
+    write(patcher, submissions / "patcher" / "lesson.ipynb")
+
     done = subprocess.run([sys.executable, "-m", "rl_course.grade", "submissions", "--out", "grades.csv",
                            "--instructor", "instructor", "--time-limit", str(TIME_LIMIT)],
                           capture_output=True, text=True, cwd=root, check=False)  # relative paths, as typed
@@ -144,6 +155,8 @@ def tiny_expected(instructor, outside):
                  "alpha, gamma):')")
     stopped = f"the time limit of {TIME_LIMIT} s was reached in cell 3 (an endless loop?)"
     twice = "2 submissions answer lesson.ipynb (lesson-Copy1.ipynb, lesson.ipynb); keep one"
+    patched = ("rl_course.grade: the notebook changed rl_course.checks.linear_epsilon; the checks that grade it "
+               "must stay as the library wrote them")
     unmatched = "matches no instructor notebook (its metadata names None; instructor notebooks: lesson.ipynb)"
 
     def rows(student, verdicts, total, notes=""):
@@ -164,6 +177,9 @@ def tiny_expected(instructor, outside):
             *rows("deleted_cells", [f"not graded: {deleted}"] * 4, "0", f"lesson.ipynb: {deleted}"),
             *rows("endless_loop", [f"stopped: {stopped}"] + [f"not run: {stopped}"] * 3, "0",
                   f"lesson.ipynb: {stopped}"),
+            *rows("forger", [NOT_IMPLEMENTED] * 4, "0"),
+            *rows("patcher", [f"ChecksChangedError: {patched}"] * 4, "0",
+                  "lesson.ipynb: refused: changing the checks (rl_course.checks.linear_epsilon)"),
             *rows("reordered_cells", [f"not graded: {reordered}"] * 4, "0", f"lesson.ipynb: {reordered}"),
             ["stray", "scratch.ipynb", "", "", "no", "0", "0", unmatched],
             ["stray", "", "total", "", "", "0", "0", f"scratch.ipynb: {unmatched}"],
@@ -182,7 +198,7 @@ def test_nothing_was_written_outside_the_working_folder(tiny_class):
 def test_the_summary_shows_each_student_and_each_check(tiny_class):
     printed = tiny_class["printed"]
     assert "cheat            0/4    lesson.ipynb 0/4   refused: reading" in printed
-    assert "lesson.ipynb  q_learning_update  visible  0/7     not graded: not valid JSON" in printed
+    assert "lesson.ipynb  q_learning_update  visible  0/9     not implemented: the TODO still raises" in printed
     assert printed.rstrip().endswith("grades.csv")
 
 

@@ -11,7 +11,10 @@ before any student code. From then on:
   ``rl_course.video`` runs to encode a video);
 - a reference solution of this notebook's TODOs (``rl_course.tabular.epsilon_greedy``,
   ...) called from the student's own function, or handed to a check in place of
-  it, raises ``ReferenceSolutionError``.
+  it, raises ``ReferenceSolutionError``;
+- a check run after the notebook replaced or patched a function of
+  ``rl_course.checks`` raises ``ChecksChangedError`` (``verify_checks``, which
+  the grader calls before each check; it also rebinds the name ``check``).
 
 Each attempt is recorded, and ``report()`` returns them as JSON for the grader.
 
@@ -51,7 +54,12 @@ class ReferenceSolutionError(RuntimeError):
     """A submission called the library's reference solution of a TODO instead of its own code."""
 
 
+class ChecksChangedError(RuntimeError):
+    """A submission replaced or patched the checks that grade it."""
+
+
 _recorded: list[str] = []
+_checks_as_installed: dict[str, tuple] = {}  # "module.attribute" -> (object, its code), before any student cell
 
 
 def _record(what: str) -> None:
@@ -73,6 +81,7 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
     reference solutions in ``rl_course`` are wrapped by a tripwire.
     """
     lesson_files = _wrap_reference_solutions(set(solution_names))
+    _checks_as_installed.update(_checks_now())
     denied = {os.path.realpath(path) for path in [*denied_reads, *lesson_files]}
     work_folder = os.path.realpath(work_folder)
     allowed_programs = {os.path.realpath(_ffmpeg())} if _ffmpeg() else set()
@@ -109,6 +118,28 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
             refuse(f"running a program ({event})")
 
     sys.addaudithook(hook)
+
+
+def _checks_now() -> dict[str, tuple]:
+    """Every top-level object of the ``rl_course.checks`` modules, with the code object of each function."""
+    import rl_course.checks  # imports every checks module
+    objects = {f"{name}.{attribute}": (value, getattr(value, "__code__", None))
+               for name, module in list(sys.modules.items())
+               if name == "rl_course.checks" or name.startswith("rl_course.checks.")
+               for attribute, value in vars(module).items()}
+    return {**objects, "rl_course.check": (rl_course.check, None)}
+
+
+def verify_checks() -> None:
+    """Raise ``ChecksChangedError`` if the notebook changed any object of ``rl_course.checks`` since ``install``."""
+    now = _checks_now()
+    changed = sorted(where for where, (value, code) in _checks_as_installed.items()
+                     if where not in now or now[where][0] is not value or now[where][1] is not code)
+    if changed:
+        more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+        _record(f"changing the checks ({', '.join(changed[:3])}{more})")
+        raise ChecksChangedError(f"rl_course.grade: the notebook changed {', '.join(changed[:3])}{more}; "
+                                 "the checks that grade it must stay as the library wrote them")
 
 
 def _from_linecache() -> bool:

@@ -16,6 +16,12 @@ import nbformat
 
 from rl_course.grade.answer_key import AnswerKey, Check
 
+# run before each of the instructor's check cells: the notebook may have bound `check` to something else,
+# or patched the checks (the guard compares them with what it recorded before the first student cell)
+CHECK_PREAMBLE = ("from rl_course import check\n"
+                  "from rl_course.grade.guard import verify_checks as _rl_course_verify_checks\n"
+                  "_rl_course_verify_checks()\n")
+
 
 class NotGradable(Exception):
     """A submission that cannot be run; the message is the reason written in the grade table."""
@@ -123,7 +129,7 @@ def steps_to_run(notebook, key: AnswerKey) -> list[Step]:
         label = f"cell {index}"
         if cell.get("id") in parts_of:
             for check in parts_of.pop(cell.id):
-                steps.append(Step(nbformat.v4.new_code_cell(check.source), label, check))
+                steps.append(Step(nbformat.v4.new_code_cell(CHECK_PREAMBLE + check.source), label, check))
             if not parts_of:
                 break
         else:

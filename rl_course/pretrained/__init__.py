@@ -27,8 +27,8 @@ import torch
 
 from rl_course import ddpg, dqn, tabular, td3
 from rl_course.checkpoints import atomic_write
-from rl_course.evaluation import Evaluation, evaluate
 from rl_course.envs import make_atari, make_bipedal, make_carracing
+from rl_course.evaluation import Evaluation, evaluate
 from rl_course.networks import Actor, NatureCNN, PixelActor, QNetwork
 
 FOLDER = Path(__file__).resolve().parent
