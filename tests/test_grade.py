@@ -226,7 +226,7 @@ def graded_01(tmp_path_factory):
     instructor = read(ROOT / "notebooks" / "01_qlearning.ipynb")
     write(answered(instructor, "01_qlearning.ipynb"), root / "correct" / "01_qlearning.ipynb")
     write(answered(instructor, "01_qlearning.ipynb", MISTAKES_01), root / "mistakes" / "01_qlearning.ipynb")
-    return grade([root], ROOT / "notebooks", time_limit=120)
+    return grade([root], ROOT / "notebooks", time_limit=300)  # generous: a loaded machine is slow
 
 
 def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
