@@ -7,6 +7,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 from rl_course import plotting, pretrained, tabular
@@ -162,6 +163,19 @@ def test_evaluate_command_prints_a_table_and_a_json_last_line():
     assert set(result) == {"name", "episodes", "mean", "std", "min", "max"} and result["episodes"] == 20
     direct = pretrained.evaluate_pretrained("frozenlake-4x4-q", 20, seed=5)
     assert result["mean"] == round(direct.mean, 4)
+
+
+def test_evaluate_command_uses_one_torch_thread_as_training_and_the_notebooks_do(capsys):
+    # the thread count changes the rounding of the networks' sums, which can decide whether a walker falls
+    from rl_course.pretrained.__main__ import main
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        main(["evaluate", "cartpole-dqn", "--episodes", "1"])
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
 
 
 def test_unknown_entry_is_a_clear_error():

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+import torch
+
 from rl_course import pretrained
 
 
@@ -22,7 +24,9 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--checkpoint-dir", default="runs/pretrained",
                        help="where long runs checkpoint, and resume from (default %(default)s)")
     args = parser.parse_args(argv)
-
+    # one torch thread, as training and the notebooks use: the thread count changes the rounding of the
+    # networks' sums, and a walker can fall or not on such a difference; one thread keeps the tables equal
+    torch.set_num_threads(1)
     try:
         if args.command == "list":
             for name, entry in pretrained.registry().items():
