@@ -202,13 +202,12 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
     """Rerun entry ``name``'s full-budget training and rewrite its files and registry entry.
 
     Entries with ``checkpoint_every`` (the long runs) checkpoint into ``checkpoint_dir``
-    and resume from it: run the same command again after an interruption.
+    and resume from it: run the same command again after an interruption. The command line
+    runs it on one torch thread, as the registry's hardware line then records.
     """
     entry = entry_of(name)
     if entry["algorithm"] != "q_learning" and entry["algorithm"] not in DEEP_BUILDERS:
         raise ValueError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
-    # one torch thread: faster for these small networks, and the same reductions, so the same weights, every time
-    torch.set_num_threads(1)
     start = time.perf_counter()
     if entry["algorithm"] == "q_learning":
         arrays = _train_q_learning(entry)

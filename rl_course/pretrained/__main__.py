@@ -24,8 +24,9 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--checkpoint-dir", default="runs/pretrained",
                        help="where long runs checkpoint, and resume from (default %(default)s)")
     args = parser.parse_args(argv)
-    # one torch thread, as training and the notebooks use: the thread count changes the rounding of the
-    # networks' sums, and a walker can fall or not on such a difference; one thread keeps the tables equal
+    # one torch thread for training and evaluating, as the notebooks use: faster for the small networks, and
+    # the same rounding of the networks' sums every time (a walker can fall or not on such a difference),
+    # so the same weights and the same tables
     torch.set_num_threads(1)
     try:
         if args.command == "list":
