@@ -20,7 +20,7 @@ import sys
 import time
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -118,7 +118,7 @@ class Agent(ABC):
         end, an episode still in progress counts as truncated, and a last
         checkpoint is written. With ``best_weights_path``, the weights of
         ``best_weights_names`` are saved there whenever an evaluation beats
-        every earlier one (of this run, resumed or not): the policy before a
+        every earlier one on as many episodes (of this run, resumed or not): the policy before a
         late collapse is kept, and the evaluation seeds must then differ from
         those of the final test, or the choice would flatter it.
         """
@@ -127,8 +127,11 @@ class Agent(ABC):
                              "evaluating on the training env would cut its episode short)")
         bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step",
                    mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
-        earlier = self.metrics.series("eval_return")[1] if "eval_return" in self.metrics.history else []
-        best_return = max(earlier, default=-np.inf)
+        # the best of the earlier evaluations on as many episodes: a resumed run that evaluates on more
+        # courses (a stricter test) starts its choice afresh rather than compete with luckier small samples
+        sizes = dict(self.metrics.history.get("eval_episodes", []))
+        best_return = max((value for step, value in self.metrics.history.get("eval_return", [])
+                           if sizes.get(step) == len(eval_seeds)), default=-np.inf)
         observation, _ = self.env.reset(seed=self.seed + self.episode)
         episode_return, episode_length, last_checkpoint = 0.0, 0, self.total_time_step
         started = time.perf_counter()
@@ -152,7 +155,8 @@ class Agent(ABC):
                 evaluation_started = time.perf_counter()
                 self.train_seconds += evaluation_started - started
                 result = self.evaluate(eval_seeds, eval_env)
-                self.metrics.log(self.total_time_step, eval_return=result.mean, train_seconds=self.train_seconds)
+                self.metrics.log(self.total_time_step, eval_return=result.mean, eval_episodes=len(eval_seeds),
+                                 train_seconds=self.train_seconds)
                 if best_weights_path and result.mean > best_return:
                     best_return = result.mean
                     self.save(best_weights_path, best_weights_names)
@@ -269,22 +273,33 @@ class DQNBaseAgent(Agent):
     """DQN's shape (Mnih et al. 2015): ``q_net``, its ``target_q_net``, one Adam optimiser.
 
     Subclasses sync the target network with ``q_net`` every ``target_update_every``
-    environment steps (a multiple of ``train``'s ``update_every``) in ``update_target_network``.
-    ``epsilon_at(step)`` is the exploration rate at an environment step.
+    environment steps (a multiple of ``train``'s ``update_every``) in ``update_target_network``,
+    or, given ``tau``, move it by Polyak averaging after every learning step.
+    ``epsilon_at(step)`` is the exploration rate at an environment step; ``lr_at(step)``, if
+    given, the learning rate (an annealed one), else ``lr`` throughout.
     Subclasses write ``decide_agent_actions`` and ``update_behavior_network``.
     """
 
     def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
-                 lr: float = 1e-4, batch_size: int = 32, target_update_every: int = 1000,
-                 max_grad_norm: float = 10.0, device="cpu", metrics: MetricsLog | None = None):
+                 lr: float = 1e-4, lr_at: Callable[[int], float] | None = None, batch_size: int = 32,
+                 target_update_every: int = 1000, tau: float | None = None, max_grad_norm: float = 10.0,
+                 device="cpu", metrics: MetricsLog | None = None):
         super().__init__(env, replay_buffer, seed, device, metrics)
-        self.epsilon_at, self.gamma, self.batch_size = epsilon_at, gamma, batch_size
-        self.target_update_every, self.max_grad_norm = target_update_every, max_grad_norm
+        if tau is not None and not 0 < tau <= 1:
+            raise ValueError(f"tau is the target's share of the online weights per step: in (0, 1], got {tau}")
+        self.epsilon_at, self.lr_at, self.gamma, self.batch_size = epsilon_at, lr_at, gamma, batch_size
+        self.target_update_every, self.tau, self.max_grad_norm = target_update_every, tau, max_grad_norm
         self.q_net = q_net.to(self.device)
         self.target_q_net = frozen_copy(self.q_net)
         self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr, foreach=True)
         self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
         self.optimizers = {"q_net": self.optimizer}
+
+    def update(self) -> dict[str, float]:
+        if self.lr_at is not None:  # read from the step, not a scheduler's state: a resumed run needs nothing more
+            for group in self.optimizer.param_groups:
+                group["lr"] = self.lr_at(self.total_time_step)
+        return super().update()
 
 
 

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from rl_course.agents import DQNBaseAgent, hard_update
+from rl_course.agents import DQNBaseAgent, hard_update, soft_update
 from rl_course.buffers import Batch, FrameReplayBuffer, ReplayBuffer
 from rl_course.networks import NatureCNN, QNetwork
 from rl_course.tabular import linear_epsilon
@@ -81,7 +81,9 @@ class DQNAgent(DQNBaseAgent):
         return {"loss": dqn_update(self.q_net, self.optimizer, batch, targets, self.max_grad_norm)}
 
     def update_target_network(self):
-        if self.total_time_step % self.target_update_every == 0:
+        if self.tau is not None:  # Polyak averaging: the target trails the online network smoothly
+            soft_update(self.target_q_net, self.q_net, self.tau)
+        elif self.total_time_step % self.target_update_every == 0:
             hard_update(self.target_q_net, self.q_net)
 
 
@@ -90,8 +92,10 @@ def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, dev
 
     Vector observations get a ``QNetwork`` of ``hidden`` sizes and a ``ReplayBuffer``;
     frame stacks ``(k, 84, 84)`` get the Nature CNN and the ``FrameReplayBuffer``.
-    ``hyperparameters``: hidden (vector tasks), lr, batch_size, buffer_size, gamma, target_update_every,
-    epsilon_start, epsilon_end, decay_fraction (of ``total_steps``), double, max_grad_norm.
+    ``hyperparameters``: hidden (vector tasks), lr, batch_size, buffer_size, gamma, epsilon_start,
+    epsilon_end, decay_fraction (of ``total_steps``), double, max_grad_norm; the target network's
+    periodic sync ``target_update_every`` or Polyak's ``tau``; optionally ``lr_end``, where the
+    learning rate arrives, linearly, at the last step.
     """
     h = hyperparameters
     observation_shape, n_actions = env.observation_space.shape, env.action_space.n
@@ -102,9 +106,14 @@ def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, dev
     else:
         q_net = QNetwork(observation_shape[0], n_actions, tuple(h["hidden"]))
         buffer = ReplayBuffer(h["buffer_size"], observation_shape, device=device)
-    agent = DQNAgent(env, buffer, q_net, seed, gamma=h["gamma"], lr=h["lr"], batch_size=h["batch_size"],
-                     target_update_every=h["target_update_every"], max_grad_norm=h["max_grad_norm"], device=device,
-                     metrics=metrics,
+    if ("tau" in h) == ("target_update_every" in h):
+        raise ValueError("give the target network one rule: target_update_every (a periodic sync) or tau (Polyak)")
+    target = {"tau": h["tau"]} if "tau" in h else {"target_update_every": h["target_update_every"]}
+    lr_at = None
+    if "lr_end" in h:  # epsilon's linear schedule, over the whole run
+        lr_at = lambda step: linear_epsilon(step, total_steps, h["lr"], h["lr_end"], 1.0)
+    agent = DQNAgent(env, buffer, q_net, seed, gamma=h["gamma"], lr=h["lr"], lr_at=lr_at, batch_size=h["batch_size"],
+                     max_grad_norm=h["max_grad_norm"], device=device, metrics=metrics, **target,
                      epsilon_at=lambda step: linear_epsilon(step, total_steps, h["epsilon_start"], h["epsilon_end"],
                                                             h["decay_fraction"]))
     agent.double = h["double"]

@@ -1,6 +1,7 @@
 """Agents: the loop runs, checkpoints resume the run exactly, weights load back into the right network."""
 
 import shutil
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -74,6 +75,20 @@ def test_a_resumed_run_continues_exactly_like_the_uninterrupted_one(tmp_path):
             assert torch.equal(a, b), f"{name} differs after resuming"
     assert uninterrupted.metrics.history == resumed.metrics.history
     assert np.array_equal(uninterrupted.replay_buffer.observations, resumed.replay_buffer.observations)
+
+
+def test_the_best_weights_are_chosen_among_evaluations_on_as_many_episodes(tmp_path, monkeypatch):
+    """A run resumed with a larger evaluation chooses afresh: a lucky 2-course mean must not beat it."""
+    agent = make_dqn()
+    means = iter([90.0, 100.0, 40.0, 60.0, 50.0])  # the evaluations' means, in order
+    monkeypatch.setattr(agent, "evaluate", lambda seeds, env: SimpleNamespace(mean=next(means)))
+    saved_at = []
+    monkeypatch.setattr(agent, "save", lambda path, names: saved_at.append(agent.total_time_step))
+    run = dict(eval_every=100, eval_env=agent.env, best_weights_path=tmp_path / "best.pt", progress=False)
+    agent.train(200, warmup_steps=50, eval_seeds=range(2), **run)
+    agent.train(500, warmup_steps=50, eval_seeds=range(20), **run)
+    assert saved_at == [100, 200, 300, 400]  # 40 on 20 courses is the new best, though below 100 on 2
+    assert agent.metrics.series("eval_episodes")[1].tolist() == [2, 2, 20, 20, 20]
 
 
 def test_a_checkpoint_of_another_agent_is_refused(tmp_path):
@@ -180,3 +195,19 @@ def test_ddpg_learning_steps_leave_the_targets_to_the_soft_update():
     assert not all(torch.equal(a, b) for a, b in zip(targets["target_actor"], agent.target_actor.parameters()))
     action = agent.decide_agent_actions(env.reset(seed=0)[0], exploring=True)
     assert action.shape == (1,) and action.dtype == np.float32 and -2 <= action[0] <= 2
+
+
+def test_an_annealed_learning_rate_follows_the_step_and_polyak_moves_the_target_every_step():
+    from rl_course.dqn import build_dqn_agent
+    h = {"hidden": [8], "lr": 1e-3, "lr_end": 0.0, "batch_size": 8, "buffer_size": 500, "gamma": 0.99, "tau": 0.5,
+         "epsilon_start": 1.0, "epsilon_end": 0.1, "decay_fraction": 0.5, "double": True, "max_grad_norm": 10.0}
+    agent = build_dqn_agent(gym.make("CartPole-v1"), h, total_steps=200, seed=0)
+    agent.train(100, warmup_steps=20, progress=False)
+    assert agent.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * (1 - 100 / 200))
+    agent.update()
+    for online, target in zip(agent.q_net.parameters(), agent.target_q_net.parameters()):
+        assert not torch.equal(online, target)  # halfway after each step: never a copy
+    without_a_rule = {k: v for k, v in h.items() if k != "tau"}
+    for hyperparameters in (without_a_rule, {**h, "target_update_every": 100}):  # neither rule, or both
+        with pytest.raises(ValueError, match="one rule"):
+            build_dqn_agent(gym.make("CartPole-v1"), hyperparameters, total_steps=200, seed=0)
