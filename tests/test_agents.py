@@ -211,3 +211,9 @@ def test_an_annealed_learning_rate_follows_the_step_and_polyak_moves_the_target_
     for hyperparameters in (without_a_rule, {**h, "target_update_every": 100}):  # neither rule, or both
         with pytest.raises(ValueError, match="one rule"):
             build_dqn_agent(gym.make("CartPole-v1"), hyperparameters, total_steps=200, seed=0)
+
+
+@pytest.mark.parametrize("tau", [0.0, -0.1, 1.5])
+def test_a_polyak_rate_outside_0_to_1_is_refused(tau):
+    with pytest.raises(ValueError, match=r"in \(0, 1\]"):
+        TinyDQN(gym.make("CartPole-v1"), ReplayBuffer(10, (4,)), mlp([4, 8, 2]), 0, epsilon_at=lambda step: 0.1, tau=tau)
