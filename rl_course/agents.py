@@ -276,14 +276,18 @@ class DQNBaseAgent(Agent):
     environment steps (a multiple of ``train``'s ``update_every``) in ``update_target_network``,
     or, given ``tau``, move it by Polyak averaging after every learning step.
     ``epsilon_at(step)`` is the exploration rate at an environment step; ``lr_at(step)``, if
-    given, the learning rate (an annealed one), else ``lr`` throughout.
+    given, the learning rate (an annealed one), else ``lr`` throughout. ``adam_eps`` is the
+    constant under Adam's square root: where gradients are tiny (early in Pong, when almost no
+    point has been scored yet) the default 1e-8 turns gradient noise into full-size steps, which
+    can push every filter of the first convolution below zero for good (dead ReLUs); 1.5e-4, as in
+    Rainbow (Hessel et al. 2018), damps those steps.
     Subclasses write ``decide_agent_actions`` and ``update_behavior_network``.
     """
 
     def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
                  lr: float = 1e-4, lr_at: Callable[[int], float] | None = None, batch_size: int = 32,
                  target_update_every: int = 1000, tau: float | None = None, max_grad_norm: float = 10.0,
-                 device="cpu", metrics: MetricsLog | None = None):
+                 adam_eps: float = 1e-8, device="cpu", metrics: MetricsLog | None = None):
         super().__init__(env, replay_buffer, seed, device, metrics)
         if tau is not None and not 0 < tau <= 1:
             raise ValueError(f"tau is the target's share of the online weights per step: in (0, 1], got {tau}")
@@ -291,7 +295,8 @@ class DQNBaseAgent(Agent):
         self.target_update_every, self.tau, self.max_grad_norm = target_update_every, tau, max_grad_norm
         self.q_net = q_net.to(self.device)
         self.target_q_net = frozen_copy(self.q_net)
-        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr, foreach=True)
+        # fused Adam: one kernel per step instead of one per tensor (half the optimiser's time on a CPU)
+        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr, eps=adam_eps, fused=True)
         self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
         self.optimizers = {"q_net": self.optimizer}
 

@@ -141,13 +141,24 @@ class FrameReplayBuffer(Resumable):
 
     Memory: one ``height * width`` uint8 frame plus about 20 bytes per transition,
     instead of two stacks of ``k`` frames.
+
+    With ``n_step`` > 1 a sample is an n-step transition: the observation, its
+    action, the discounted sum ``r_t + gamma r_{t+1} + ... + gamma^(n-1) r_{t+n-1}``
+    of the next n rewards, and the observation n steps later, whose value the
+    target discounts by ``gamma^n``. An episode that terminates within the n
+    steps ends the sum there (nothing to bootstrap from); a window that the
+    time limit or the newest write cuts short is not sampled, so that every
+    bootstrapped sample is exactly n steps long.
     """
 
     def __init__(self, capacity: int, frame_shape: tuple = (84, 84), stack_size: int = 4, action_shape: tuple = (),
-                 action_dtype=np.int64, device: str | torch.device = "cpu"):
+                 action_dtype=np.int64, device: str | torch.device = "cpu", n_step: int = 1, gamma: float = 0.99):
         if capacity <= stack_size:
             raise ValueError(f"capacity must exceed the stack size {stack_size}, got {capacity}")
+        if n_step < 1 or n_step >= capacity:
+            raise ValueError(f"n_step is the number of rewards summed per sample: from 1 to capacity - 1, got {n_step}")
         self.capacity, self.stack_size, self.device = int(capacity), int(stack_size), torch.device(device)
+        self.n_step, self.gamma = int(n_step), float(gamma)
         self.frame_shape, self.action_shape = tuple(frame_shape), tuple(action_shape)
         ensure_memory_for(capacity * int(np.prod(self.frame_shape)), f"a FrameReplayBuffer of {capacity:,} frames")
         self.frames = np.zeros((capacity, *self.frame_shape), dtype=np.uint8)
@@ -218,13 +229,59 @@ class FrameReplayBuffer(Resumable):
             absolute = self._absolute(candidates)
             first_needed = np.maximum(absolute - self.stack_size, self.episode_start[candidates])
             valid = self.has_transition[candidates] & (first_needed >= oldest)
+            if self.n_step > 1:
+                valid &= self._whole_window(absolute)
             slots[missing[valid]] = candidates[valid]
             missing = missing[~valid]
-        window = stack_window(self._absolute(slots), self.episode_start[slots], self.stack_size)
-        slots_needed = torch.from_numpy((window % self.capacity).ravel())
-        # torch's index_select gathers the frames about twice as fast as NumPy's fancy indexing
-        stacks = torch.from_numpy(self.frames).index_select(0, slots_needed).view(batch_size, -1, *self.frame_shape)
-        stacks = stacks.to(self.device)
+        first, episode_start = self._absolute(slots), self.episode_start[slots]
         tensor = lambda array: torch.from_numpy(array).to(self.device)
-        return Batch(stacks[:, :-1], tensor(self.actions[slots]), tensor(self.rewards[slots]), stacks[:, 1:],
-                     tensor(self.terminated[slots]), tensor(self.truncated[slots]))
+        if self.n_step == 1:  # both stacks from one window of k + 1 frames
+            stacks = self._frames(stack_window(first, episode_start, self.stack_size))
+            return Batch(stacks[:, :-1], tensor(self.actions[slots]), tensor(self.rewards[slots]), stacks[:, 1:],
+                         tensor(self.terminated[slots]), tensor(self.truncated[slots]))
+        last, rewards, terminated, truncated = self._n_step_returns(first)
+        observations = self._frames(stack_window(first, episode_start, self.stack_size))[:, :-1]
+        next_observations = self._frames(stack_window(last, episode_start, self.stack_size))[:, 1:]
+        return Batch(observations, tensor(self.actions[slots]), tensor(rewards), next_observations,
+                     tensor(terminated), tensor(truncated))
+
+    def _frames(self, window: np.ndarray) -> torch.Tensor:
+        """The frames at absolute indices ``window`` ``(batch, m)``: ``(batch, m, height, width)`` on the device."""
+        slots = torch.from_numpy((window % self.capacity).ravel())
+        # torch's index_select gathers the frames about twice as fast as NumPy's fancy indexing
+        frames = torch.from_numpy(self.frames).index_select(0, slots)
+        return frames.view(*window.shape, *self.frame_shape).to(self.device)
+
+    def _window(self, first: np.ndarray):
+        """The n transitions from absolute index ``first`` on: ``(batch,)`` -> absolute indices, ended-before masks.
+
+        ``ended_before[i, j]``: a transition before step j of row i ended its episode.
+        """
+        window = first[:, None] + np.arange(self.n_step)
+        slots = window % self.capacity
+        ends = np.minimum(self.terminated[slots] + self.truncated[slots], 1.0)
+        ended_before = np.cumsum(ends, axis=1) - ends > 0
+        return window, slots, ended_before
+
+    def _whole_window(self, first: np.ndarray) -> np.ndarray:
+        """Rows whose n steps are all written, or whose episode terminates within them."""
+        window, slots, ended_before = self._window(first)
+        written = window < self.frames_written
+        # a step is needed unless an earlier one ended the episode; where the window is cut by the time limit
+        # (truncated before its last step) the n-step target would bootstrap with the wrong discount: not sampled
+        needed = ~ended_before
+        complete = np.all(written | ~needed, axis=1)
+        truncated_early = np.any(self.truncated[slots][:, :-1] * needed[:, :-1] > 0, axis=1) \
+            & ~np.any(self.terminated[slots] * needed > 0, axis=1)
+        return complete & ~truncated_early
+
+    def _n_step_returns(self, first: np.ndarray):
+        """Last absolute index, discounted reward sum, terminated and truncated flags of each n-step sample."""
+        window, slots, ended_before = self._window(first)
+        counted = ~ended_before
+        discounts = self.gamma ** np.arange(self.n_step)
+        rewards = np.sum(self.rewards[slots] * discounts * counted, axis=1, dtype=np.float32)
+        steps = counted.sum(axis=1)  # n, or fewer where the episode ended first
+        last = first + steps - 1
+        last_slots = last % self.capacity
+        return last, rewards, self.terminated[last_slots], self.truncated[last_slots]

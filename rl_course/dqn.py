@@ -95,14 +95,20 @@ def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, dev
     ``hyperparameters``: hidden (vector tasks), lr, batch_size, buffer_size, gamma, epsilon_start,
     epsilon_end, decay_fraction (of ``total_steps``), double, max_grad_norm; the target network's
     periodic sync ``target_update_every`` or Polyak's ``tau``; optionally ``lr_end``, where the
-    learning rate arrives, linearly, at the last step.
+    learning rate arrives, linearly, at the last step; ``adam_eps``; for frame stacks ``n_step``,
+    the number of rewards each sampled transition sums (n-step returns).
     """
     h = hyperparameters
     observation_shape, n_actions = env.observation_space.shape, env.action_space.n
+    n_step = h.get("n_step", 1)
     torch.manual_seed(seed)
     if len(observation_shape) == 3:
         q_net = NatureCNN(n_actions, stack_size=observation_shape[0])
-        buffer = FrameReplayBuffer(h["buffer_size"], observation_shape[1:], observation_shape[0], device=device)
+        buffer = FrameReplayBuffer(h["buffer_size"], observation_shape[1:], observation_shape[0], device=device,
+                                   n_step=n_step, gamma=h["gamma"])
+    elif n_step != 1:
+        raise ValueError(f"n_step={n_step}: n-step returns are sampled by the frame buffer only; "
+                         "drop n_step for a task with vector observations")
     else:
         q_net = QNetwork(observation_shape[0], n_actions, tuple(h["hidden"]))
         buffer = ReplayBuffer(h["buffer_size"], observation_shape, device=device)
@@ -112,8 +118,10 @@ def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, dev
     lr_at = None
     if "lr_end" in h:  # epsilon's linear schedule, over the whole run
         lr_at = lambda step: linear_epsilon(step, total_steps, h["lr"], h["lr_end"], 1.0)
-    agent = DQNAgent(env, buffer, q_net, seed, gamma=h["gamma"], lr=h["lr"], lr_at=lr_at, batch_size=h["batch_size"],
-                     max_grad_norm=h["max_grad_norm"], device=device, metrics=metrics, **target,
+    # the buffer sums the n rewards in between; the target discounts what it bootstraps by gamma^n
+    agent = DQNAgent(env, buffer, q_net, seed, gamma=h["gamma"] ** n_step, lr=h["lr"], lr_at=lr_at,
+                     batch_size=h["batch_size"], max_grad_norm=h["max_grad_norm"], adam_eps=h.get("adam_eps", 1e-8),
+                     device=device, metrics=metrics, **target,
                      epsilon_at=lambda step: linear_epsilon(step, total_steps, h["epsilon_start"], h["epsilon_end"],
                                                             h["decay_fraction"]))
     agent.double = h["double"]

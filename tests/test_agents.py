@@ -211,6 +211,21 @@ def test_an_annealed_learning_rate_follows_the_step_and_polyak_moves_the_target_
     for hyperparameters in (without_a_rule, {**h, "target_update_every": 100}):  # neither rule, or both
         with pytest.raises(ValueError, match="one rule"):
             build_dqn_agent(gym.make("CartPole-v1"), hyperparameters, total_steps=200, seed=0)
+    with pytest.raises(ValueError, match="frame buffer only"):
+        build_dqn_agent(gym.make("CartPole-v1"), {**h, "n_step": 3}, total_steps=200, seed=0)
+
+
+def test_a_pixel_dqn_bootstraps_n_steps_ahead_with_gamma_to_the_n():
+    from rl_course.dqn import build_dqn_agent
+    from rl_course.envs import make_atari
+    h = {"lr": 1e-4, "batch_size": 4, "buffer_size": 100, "gamma": 0.9, "target_update_every": 8, "n_step": 3,
+         "adam_eps": 1.5e-4, "epsilon_start": 1.0, "epsilon_end": 0.1, "decay_fraction": 0.5, "double": True,
+         "max_grad_norm": 10.0}
+    agent = build_dqn_agent(make_atari("ALE/Pong-v5", stack_size=4), h, total_steps=100, seed=0)
+    assert (agent.replay_buffer.n_step, agent.replay_buffer.gamma) == (3, 0.9)
+    assert agent.gamma == pytest.approx(0.9 ** 3) and agent.optimizer.param_groups[0]["eps"] == 1.5e-4
+    agent.train(100, warmup_steps=90, update_every=2, progress=False)  # a loss is logged every 100 steps
+    assert len(agent.metrics.history["loss"]) == 1
 
 
 @pytest.mark.parametrize("tau", [0.0, -0.1, 1.5])

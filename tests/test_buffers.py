@@ -160,3 +160,58 @@ def test_an_episode_cut_by_the_end_of_training_is_not_continued_by_the_next():
     for action, obs, truncated in zip(batch.actions.tolist(), batch.observations, batch.truncated.tolist()):
         assert obs.flatten().tolist() == ([1, 1] if action == 0 else [7, 7])
         assert truncated == (action == 0)
+
+
+def n_step_reference(seen, t, n, gamma):
+    """The n-step sample of step t from the list of stored transitions, or None where it may not be sampled."""
+    total, discount = 0.0, 1.0
+    for j in range(n):
+        if t + j >= len(seen):
+            return None  # the window reaches past the newest write
+        obs, reward, next_obs, terminated, truncated = seen[t + j]
+        total += discount * reward
+        discount *= gamma
+        if terminated:
+            return seen[t][0], total, next_obs, 1.0, float(truncated)
+        if truncated:
+            return (seen[t][0], total, next_obs, 0.0, 1.0) if j == n - 1 else None
+    return seen[t][0], total, next_obs, 0.0, 0.0
+
+
+def test_n_step_samples_sum_discounted_rewards_up_to_the_episode_end_and_skip_cut_windows():
+    n, gamma, capacity, stack_size = 3, 0.9, 40, 2
+    buffer = FrameReplayBuffer(capacity, (1, 1), stack_size, n_step=n, gamma=gamma)
+    one_step = FrameReplayBuffer(capacity, (1, 1), stack_size)  # the same data: which transitions the ring holds
+    rng = np.random.default_rng(4)
+    seen, frame, value = [], None, 0
+    for t in range(120):  # episodes of 1 to 8 steps ending by termination or by the time limit, the ring wraps
+        if frame is None:
+            value += 1
+            frame = np.full((1, 1), value % 256, dtype=np.uint8)
+            obs = np.stack([frame] * stack_size)
+        value += 1
+        next_obs = np.concatenate([obs[1:], np.full((1, 1, 1), value % 256, dtype=np.uint8)])
+        end = rng.random() < 0.2
+        terminated, truncated = end and rng.random() < 0.6, end and rng.random() < 0.5
+        reward = float(rng.integers(-2, 3))
+        buffer.add(obs, t, reward, next_obs, terminated, truncated)
+        one_step.add(obs, t, reward, next_obs, terminated, truncated)
+        seen.append((obs, reward, next_obs, float(terminated), float(truncated)))
+        obs, frame = next_obs, None if terminated or truncated else frame
+    batch = buffer.sample(3000, np.random.default_rng(0))
+    sampled = set(batch.actions.tolist())
+    held = set(one_step.sample(3000, np.random.default_rng(0)).actions.tolist())
+    allowed = {t for t in held if n_step_reference(seen, t, n, gamma)}
+    assert sampled == allowed and len(allowed) < len(held)  # some windows were cut, and are never sampled
+    for i, t in enumerate(batch.actions.tolist()):
+        obs, total, next_obs, terminated, truncated = n_step_reference(seen, t, n, gamma)
+        assert np.array_equal(batch.observations[i].numpy(), obs), f"observation of step {t}"
+        assert batch.rewards[i].item() == pytest.approx(total, abs=1e-5), f"reward sum of step {t}"
+        assert np.array_equal(batch.next_observations[i].numpy(), next_obs), f"next observation of step {t}"
+        assert (batch.terminated[i].item(), batch.truncated[i].item()) == (terminated, truncated)
+
+
+@pytest.mark.parametrize("n_step", [0, 40])
+def test_an_n_step_outside_the_ring_is_refused(n_step):
+    with pytest.raises(ValueError, match="n_step is the number of rewards"):
+        FrameReplayBuffer(40, (1, 1), 2, n_step=n_step)

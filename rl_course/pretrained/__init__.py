@@ -202,12 +202,14 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
     """Rerun entry ``name``'s full-budget training and rewrite its files and registry entry.
 
     Entries with ``checkpoint_every`` (the long runs) checkpoint into ``checkpoint_dir``
-    and resume from it: run the same command again after an interruption. The command line
-    runs it on one torch thread, as the registry's hardware line then records.
+    and resume from it: run the same command again after an interruption. It trains on the entry's
+    ``torch_threads`` (default one: faster for the small networks), as the registry's hardware line records.
     """
     entry = entry_of(name)
     if entry["algorithm"] != "q_learning" and entry["algorithm"] not in DEEP_BUILDERS:
         raise ValueError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
+    # a run's thread count is part of it: a resumed run must round its sums as it did before
+    torch.set_num_threads(entry.get("torch_threads", 1))
     start = time.perf_counter()
     if entry["algorithm"] == "q_learning":
         arrays = _train_q_learning(entry)
