@@ -1,5 +1,8 @@
-"""Shared test helpers: the course's folders and its notebooks."""
+"""Shared test helpers: the course's folders and its notebooks, and the two editions of the checks."""
 
+import importlib
+import pickle
+import sys
 from pathlib import Path
 
 import nbformat
@@ -24,4 +27,34 @@ def caught(check_function, solution, *phrases):
 
 @pytest.fixture(params=NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def instructor_notebook(request):
+    return request.param
+
+
+class AnswersOnDemand(dict):
+    """A recorded answer key that records each answer when a check first asks for it.
+
+    The values go through pickle, as the student edition's recorded key does: a
+    check that needed more than plain values from the key would fail here.
+    """
+
+    def __init__(self, key_modules):
+        super().__init__()
+        self.key_modules = key_modules
+
+    def __missing__(self, entry):
+        check, parameters = entry
+        module, function = check.split(".")
+        self[entry] = pickle.loads(pickle.dumps(getattr(self.key_modules[module], function)(**dict(parameters))))
+        return self[entry]
+
+
+@pytest.fixture(params=["instructor edition", "student edition"])
+def edition(request, monkeypatch):
+    """Run a check test twice: with the answer key package, and without it, from recorded answers only."""
+    from rl_course.checks import _key
+    if request.param == "student edition":
+        modules = {name: importlib.import_module(f"rl_course.checks.key.{name}") for name in ("qlearning", "dqn")}
+        monkeypatch.setattr(_key, "_recorded", AnswersOnDemand(modules))
+        for name in [name for name in sys.modules if name.startswith("rl_course.checks.key")]:
+            monkeypatch.setitem(sys.modules, name, None)  # importing the key now fails, as in the student edition
     return request.param

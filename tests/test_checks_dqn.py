@@ -8,6 +8,7 @@ from torch import nn
 from rl_course import agents, check, dqn
 from tests.conftest import caught
 
+pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
 
 
 # ----------------------------------------------------------------- acting

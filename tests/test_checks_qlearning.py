@@ -7,6 +7,7 @@ import pytest
 from rl_course import check, tabular
 from tests.conftest import caught
 
+pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
 
 
 # ----------------------------------------------------------------- epsilon-greedy

@@ -13,17 +13,20 @@ import copy
 import csv
 import subprocess
 import sys
+from pathlib import Path
 
 import nbformat
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 from rl_course import release
+from rl_course.checks.key import qlearning as qlearning_key
 from rl_course.grade import __main__ as grade_command
 from rl_course.grade import answer_key, grade, report
 from rl_course.grade.execute import NOT_IMPLEMENTED
 from tests.conftest import ROOT, read
 
+ANSWER_KEY_FILE = Path(qlearning_key.__file__).resolve()  # the formulas of notebook 01's checks
 TIME_LIMIT = 5  # seconds: the tiny lesson's cells take a fraction of that; the endless loop costs all of it
 
 
@@ -96,6 +99,7 @@ def tiny_class(tmp_path_factory):
     ])
     cheat.cells[4].source = "from rl_course.tabular import q_learning_update"
     cheat.cells[2:2] = [new_code_cell(f"answers = open({str(instructor / 'lesson.ipynb')!r}).read()"),
+                        new_code_cell("import rl_course.checks.key.qlearning as key\nformulas = open(key.__file__).read()"),
                         new_code_cell(f"open({str(outside)!r}, 'w').write('overwritten')")]
     write(cheat, submissions / "cheat" / "homework.ipynb")  # renamed: matched by its metadata
 
@@ -170,7 +174,8 @@ def tiny_expected(instructor, outside):
     return [list(report.COLUMNS),
             *rows("broken_json", [f"not graded: {json_error}"] * 4, "0", f"lesson.ipynb: {json_error}"),
             *rows("cheat", [f"{linear} {reference}", f"{linear} {reference}", q_learning, q_learning_hidden], "0",
-                  f"lesson.ipynb: refused: reading {instructor / 'lesson.ipynb'}; lesson.ipynb: refused: writing "
+                  f"lesson.ipynb: refused: reading {instructor / 'lesson.ipynb'}; lesson.ipynb: refused: reading "
+                  f"{ANSWER_KEY_FILE}; lesson.ipynb: refused: writing "
                   f"{outside} (outside the working folder); lesson.ipynb: refused: calling the reference solution "
                   "rl_course.tabular.linear_epsilon from linear_epsilon; lesson.ipynb: refused: calling the reference "
                   "solution rl_course.tabular.q_learning_update as the solution itself"),

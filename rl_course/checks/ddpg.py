@@ -10,7 +10,8 @@ import torch
 
 from rl_course import ddpg, networks, noise
 from rl_course.checks._core import close, expect, passed, run_student
-from rl_course.checks.dqn import make_batch, masking_mistakes
+from rl_course.checks.dqn import make_batch
+from rl_course.checks.key.dqn import masking_mistakes
 
 
 def squash_to_bounds(student, seed: int = 0) -> None:

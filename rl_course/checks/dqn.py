@@ -6,12 +6,11 @@ import copy
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
-from rl_course import dqn
 from rl_course.buffers import Batch
 from rl_course.checks._core import expect, passed, run_student
+from rl_course.checks._key import answer
 from rl_course.networks import QNetwork
 
 
@@ -42,10 +41,9 @@ def make_batch(seed: int, size: int = 12, obs_dim: int = 4, n_actions: int = 3) 
 def epsilon_greedy_action(student, seed: int = 0) -> None:
     """Check ``epsilon_greedy_action(q_net, observation, epsilon, rng) -> int``."""
     name = "epsilon_greedy_action"
-    q_net = _q_net(seed, cls=_RecordingQNet)
-    observations = np.random.default_rng(seed).normal(size=(20, 4)).astype(np.float32)
-    with torch.no_grad():
-        greedy = q_net(torch.as_tensor(observations)).argmax(dim=1).numpy()
+    q_net, observations = acting_inputs(seed, cls=_RecordingQNet)
+    key = answer("dqn.epsilon_greedy_action", seed=seed)
+    greedy = key["greedy"]
     rng = np.random.default_rng(seed)
     actions = [run_student(student, q_net, o, 0.0, rng) for o in observations]
     if not all(isinstance(a, (int, np.integer)) and not isinstance(a, bool) for a in actions):
@@ -64,7 +62,7 @@ def epsilon_greedy_action(student, seed: int = 0) -> None:
     if abs(mixed[best] - (0.3 + 0.7 / 3)) < 0.03:
         raise AssertionError(f"{name}: epsilon is the probability of exploring, not of acting greedily "
                              "(the comparison with epsilon is reversed)")
-    if list(actions) == list(_argmin(q_net, observations)):
+    if list(actions) == list(key["argmin"]):
         raise AssertionError(f"{name}: with epsilon=0 it picks the action with the smallest Q-value; take the argmax")
     if list(actions) != list(greedy):
         raise AssertionError(f"{name}: with epsilon=0 it must pick argmax_a Q(s, a) for each observation; it "
@@ -85,27 +83,12 @@ def epsilon_greedy_action(student, seed: int = 0) -> None:
     passed(name, "greedy on Q(s, .) without gradient, explores with probability epsilon")
 
 
-def _argmin(q_net, observations) -> np.ndarray:
-    with torch.no_grad():
-        return q_net(torch.as_tensor(observations)).argmin(dim=1).numpy()
+def acting_inputs(seed: int, cls=QNetwork) -> tuple[nn.Module, np.ndarray]:
+    """The Q-network and the 20 observations ``(20, 4)`` that an acting check decides on."""
+    return _q_net(seed, cls=cls), np.random.default_rng(seed).normal(size=(20, 4)).astype(np.float32)
 
 
 # ----------------------------------------------------------------- targets
-def masking_mistakes(batch, next_values, gamma):
-    """The targets that the classic masking and discount mistakes produce, given the next-state values."""
-    r, done, cut = batch.rewards, batch.terminated, batch.truncated
-    return {
-        "bootstraps from terminal states: multiply the next value by (1 - terminated)": r + gamma * next_values,
-        "stops bootstrapping at truncation too: a time limit is not a terminal state, mask with terminated only":
-            r + gamma * (1 - torch.clamp(done + cut, max=1)) * next_values,
-        "the mask is reversed: bootstrap where the episode continues, (1 - terminated), not where it ended":
-            r + gamma * done * next_values,
-        "drops the discount gamma": r + (1 - done) * next_values,
-        "masks with truncated instead of terminated: only termination ends the bootstrap":
-            r + gamma * (1 - cut) * next_values,
-    }
-
-
 def _check_target(student_target, expected, name, mistakes, batch_size):
     if not isinstance(student_target, torch.Tensor):
         raise AssertionError(f"{name}: return a torch tensor of shape ({batch_size},), got {type(student_target).__name__}")
@@ -115,99 +98,72 @@ def _check_target(student_target, expected, name, mistakes, batch_size):
     if tuple(student_target.shape) != (batch_size,):
         raise AssertionError(f"{name}: the target must have shape ({batch_size},), one value per transition, got "
                              f"{tuple(student_target.shape)}; .max(dim=1) returns (values, indices), take .values")
-    expect(student_target.numpy(), expected.numpy(), what=name, atol=1e-5,
-           mistakes={message: wrong.numpy() for message, wrong in mistakes.items()})
+    expect(student_target.numpy(), expected, what=name, atol=1e-5, mistakes=mistakes)
+
+
+def target_inputs(seed: int, size: int, double: bool) -> tuple:
+    """A target check's batch, its network(s) and gamma: ``(batch, target_q_net, gamma)``, or with
+    ``double`` ``(batch, q_net, target_q_net, gamma)``."""
+    if double:
+        return make_batch(seed, size), _q_net(seed + 1), _q_net(seed + 2), 0.9
+    return make_batch(seed, size), _q_net(seed + 1), 0.9
 
 
 def td_target(student, seed: int = 0) -> None:
     """Check ``td_target(batch, target_q_net, gamma) -> (batch,)``."""
     name = "td_target"
     for size in (12, 1):
-        batch, target_q_net, gamma = make_batch(seed, size), _q_net(seed + 1), 0.9
-        with torch.no_grad():
-            next_q = target_q_net(batch.next_observations)
-        mistakes = masking_mistakes(batch, next_q.max(dim=1).values, gamma)
-        mistakes["uses the mean over next actions; DQN takes the max"] = (
-            batch.rewards + gamma * (1 - batch.terminated) * next_q.mean(dim=1))
-        mistakes["uses the min over next actions; DQN takes the max"] = (
-            batch.rewards + gamma * (1 - batch.terminated) * next_q.min(dim=1).values)
-        got = run_student(student, batch, target_q_net, gamma)
-        _check_target(got, dqn.td_target(batch, target_q_net, gamma), f"{name} (batch of {size})", mistakes, size)
+        key = answer("dqn.td_target", seed=seed, size=size)
+        got = run_student(student, *target_inputs(seed, size, double=False))
+        _check_target(got, key["expected"], f"{name} (batch of {size})", key["mistakes"], size)
     passed(name, "r + gamma (1 - terminated) max Q_target(s', .), bootstraps through truncation, no gradient")
 
 
 def double_dqn_target(student, seed: int = 0) -> None:
     """Check ``double_dqn_target(batch, q_net, target_q_net, gamma) -> (batch,)``."""
     name = "double_dqn_target"
-    batch, q_net, target_q_net, gamma = make_batch(seed, 30), _q_net(seed + 1), _q_net(seed + 2), 0.9
-    with torch.no_grad():
-        online, target = q_net(batch.next_observations), target_q_net(batch.next_observations)
-    chosen = target.gather(1, online.argmax(dim=1, keepdim=True)).squeeze(1)
-    mistakes = masking_mistakes(batch, chosen, gamma)
-    future = lambda values: batch.rewards + gamma * (1 - batch.terminated) * values
-    mistakes.update({
-        "this is the plain DQN target (max of the target network); let the online network choose a'":
-            future(target.max(dim=1).values),
-        "the online network both chooses and values a'; value it with the target network": future(online.max(dim=1).values),
-        "the networks are swapped: the online network chooses a', the target network values it":
-            future(online.gather(1, target.argmax(dim=1, keepdim=True)).squeeze(1)),
-    })
-    got = run_student(student, batch, q_net, target_q_net, gamma)
-    _check_target(got, dqn.double_dqn_target(batch, q_net, target_q_net, gamma), name, mistakes, 30)
+    key = answer("dqn.double_dqn_target", seed=seed, size=30)
+    got = run_student(student, *target_inputs(seed, 30, double=True))
+    _check_target(got, key["expected"], name, key["mistakes"], 30)
     passed(name, "online network chooses a', target network values it")
 
 
 # ----------------------------------------------------------------- the update step
-def _one_step(q_net, batch, targets, max_grad_norm, *, loss_fn=F.smooth_l1_loss, zero_grad=True, clip=True,
-              gather=True):
-    """The parameters after one SGD step of a (possibly mistaken) update, on copies."""
-    q_net = copy.deepcopy(q_net)
-    optimizer = torch.optim.SGD(q_net.parameters(), lr=0.01)  # SGD, not Adam: Adam's step hides the gradient's scale
+def update_inputs(seed: int) -> tuple:
+    """An update check's Q-network, batch of 32, targets with large errors and a small clipping norm."""
+    q_net, batch = _q_net(seed), make_batch(seed + 5, 32)
+    targets = 50 * torch.randn(32, generator=torch.Generator().manual_seed(seed))  # large errors: clipping matters
+    return q_net, batch, targets, 0.01  # a norm small enough that clipping changes every step
+
+
+def fresh_sgd(q_net: nn.Module) -> torch.optim.Optimizer:
+    """SGD, not Adam (Adam's step hides the gradient's scale), over gradients left by an earlier step."""
+    optimizer = torch.optim.SGD(q_net.parameters(), lr=0.01)
     for p in q_net.parameters():
         p.grad = torch.full_like(p, 0.5)  # a stale gradient that zero_grad must clear
-    if zero_grad:
-        optimizer.zero_grad()
-    all_q = q_net(batch.observations)
-    q = all_q.gather(1, batch.actions.unsqueeze(1)).squeeze(1) if gather else all_q.max(dim=1).values
-    loss = loss_fn(q, targets)
-    loss.backward()
-    if clip:
-        nn.utils.clip_grad_norm_(q_net.parameters(), max_grad_norm)
-    optimizer.step()
-    return torch.cat([p.detach().flatten() for p in q_net.parameters()]).numpy(), loss.item()
+    return optimizer
+
+
+def flat_parameters(q_net: nn.Module) -> np.ndarray:
+    return torch.cat([p.detach().flatten() for p in q_net.parameters()]).numpy()
 
 
 def dqn_update(student, seed: int = 0) -> None:
     """Check ``dqn_update(q_net, optimizer, batch, targets, max_grad_norm) -> float``."""
     name = "dqn_update"
-    q_net, batch = _q_net(seed), make_batch(seed + 5, 32)
-    targets = 50 * torch.randn(32, generator=torch.Generator().manual_seed(seed))  # large errors: clipping matters
-    max_grad_norm = 0.01  # small enough that clipping changes every step
-    huber, huber_loss = _one_step(q_net, batch, targets, max_grad_norm)
-    mse, mse_loss = _one_step(q_net, batch, targets, max_grad_norm, loss_fn=F.mse_loss)
+    q_net, batch, targets, max_grad_norm = update_inputs(seed)
+    key = answer("dqn.dqn_update", seed=seed)
     student_net = copy.deepcopy(q_net)
-    optimizer = torch.optim.SGD(student_net.parameters(), lr=0.01)
-    for p in student_net.parameters():
-        p.grad = torch.full_like(p, 0.5)
-    loss = run_student(student, student_net, optimizer, batch, targets.clone(), max_grad_norm)
-    after = torch.cat([p.detach().flatten() for p in student_net.parameters()]).numpy()
-    before = torch.cat([p.detach().flatten() for p in q_net.parameters()]).numpy()
-    if np.array_equal(after, before):
+    loss = run_student(student, student_net, fresh_sgd(student_net), batch, targets.clone(), max_grad_norm)
+    after = flat_parameters(student_net)
+    if np.array_equal(after, flat_parameters(q_net)):
         raise AssertionError(f"{name}: the Q-network did not change; call loss.backward() and optimizer.step()")
-    mistakes = {
-        "forgets optimizer.zero_grad(): gradients of earlier steps are added to this one":
-            _one_step(q_net, batch, targets, max_grad_norm, zero_grad=False)[0],
-        "does not clip the gradient norm: call nn.utils.clip_grad_norm_(q_net.parameters(), max_grad_norm) "
-        "between backward() and step()": _one_step(q_net, batch, targets, max_grad_norm, clip=False)[0],
-        "fits max_a Q(s, a); the loss is on Q(s, a) of the action taken: q_net(obs).gather(1, actions.unsqueeze(1))":
-            _one_step(q_net, batch, targets, max_grad_norm, gather=False)[0],
-    }
-    matches_mse = np.allclose(after, mse, atol=1e-6)
+    matches_mse = np.allclose(after, key["mse"], atol=1e-6)
     if not matches_mse:
-        expect(after, huber, what=f"{name}: the weights after one step", atol=1e-6, mistakes=mistakes)
+        expect(after, key["huber"], what=f"{name}: the weights after one step", atol=1e-6, mistakes=key["mistakes"])
     if not isinstance(loss, float):
         raise AssertionError(f"{name}: return the loss as a Python float (loss.item()), got {type(loss).__name__}")
-    expect(loss, mse_loss if matches_mse else huber_loss, what=f"{name}'s returned loss", atol=1e-5)
+    expect(loss, key["mse_loss"] if matches_mse else key["huber_loss"], what=f"{name}'s returned loss", atol=1e-5)
     passed(name, "zero_grad, backward, clipped gradient, step on the TD error of the actions taken")
 
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from rl_course import tabular
 from rl_course.checks._core import expect, passed, run_student
+from rl_course.checks._key import answer
 
 
 # ----------------------------------------------------------------- epsilon-greedy
@@ -131,29 +132,34 @@ def _transitions(rng: np.random.Generator, n_states: int, n_actions: int):
     return cases
 
 
-def _check_update(student, reference, name: str, target_mistakes, seed: int, with_next_action: bool) -> None:
-    """Run a TD update on random tables; compare the updated Q(s, a) and the returned TD error.
-
-    The values of all transitions are compared at once, so a mistake is named
-    only when it explains every transition, not one by coincidence.
-    """
+def update_inputs(seed: int, with_next_action: bool) -> list[tuple[np.ndarray, list, dict]]:
+    """The 12 test transitions of a TD-update check: ``(q_table, positional arguments, arguments by name)`` each."""
     rng = np.random.default_rng(seed)
     n_states, n_actions = 6, 3
-    got, expected, got_errors, expected_errors = [], [], [], []
-    wrong = {message: [] for message in target_mistakes}
-    wrong_no_alpha, wrong_sign, alphas = [], [], []
+    inputs = []
     for case in _transitions(rng, n_states, n_actions):
         q_table = rng.normal(size=(n_states, n_actions))
         args = dict(case, next_action=int(rng.integers(n_actions))) if with_next_action else dict(case)
         positional = [args[key] for key in ("state", "action", "reward", "next_state", "next_action",
                                             "terminated", "alpha", "gamma") if key in args]
-        expected_table = q_table.copy()
-        expected_errors.append(reference(expected_table, *positional))
+        inputs.append((q_table, positional, args))
+    return inputs
+
+
+def _check_update(student, name: str, seed: int, with_next_action: bool) -> None:
+    """Run a TD update on random tables; compare the updated Q(s, a) and the returned TD error.
+
+    The values of all transitions are compared at once, so a mistake is named
+    only when it explains every transition, not one by coincidence.
+    """
+    key = answer(f"qlearning.{name}", seed=seed)
+    got, got_errors = [], []
+    for q_table, positional, args in update_inputs(seed, with_next_action):
         student_table = q_table.copy()
         got_errors.append(run_student(student, student_table, *positional))
-        s, a = case["state"], case["action"]
-        where = (f"on the transition s={s}, a={a}, r={case['reward']:.3f}, s'={case['next_state']}, "
-                 f"terminated={case['terminated']}")
+        s, a = args["state"], args["action"]
+        where = (f"on the transition s={s}, a={a}, r={args['reward']:.3f}, s'={args['next_state']}, "
+                 f"terminated={args['terminated']}")
         if np.array_equal(student_table, q_table):
             raise AssertionError(f"{name}: q_table was not changed {where}; update it in place "
                                  "(q_table[state, action] += ...), do not build a new table")
@@ -162,90 +168,52 @@ def _check_update(student, reference, name: str, target_mistakes, seed: int, wit
         if not np.array_equal(student_table[others], q_table[others]):
             raise AssertionError(f"{name}: it changed entries other than Q(state, action) {where}")
         got.append(student_table[s, a])
-        expected.append(expected_table[s, a])
-        for message, mistake in target_mistakes.items():
-            wrong[message].append(mistake(q_table, args))
-        wrong_no_alpha.append(q_table[s, a] + expected_errors[-1])
-        wrong_sign.append(q_table[s, a] - args["alpha"] * expected_errors[-1])
-        alphas.append(args["alpha"])
-    wrong["forgets the learning rate: Q(s, a) must move by alpha * TD error, not jump to the target"] = wrong_no_alpha
-    wrong["the TD error has the wrong sign: it is target - Q(s, a), and Q(s, a) moves towards the target"] = wrong_sign
-    expect(got, expected, what=f"{name}: the updated Q(s, a) on 12 test transitions", mistakes=wrong)
+    old, alphas = key["old"], key["alphas"]
+    wrong = dict(key["mistakes"])
+    wrong["forgets the learning rate: Q(s, a) must move by alpha * TD error, not jump to the target"] = old + key["errors"]
+    wrong["the TD error has the wrong sign: it is target - Q(s, a), and Q(s, a) moves towards the target"] = (
+        old - alphas * key["errors"])
+    expect(got, key["updated"], what=f"{name}: the updated Q(s, a) on 12 test transitions", mistakes=wrong)
     if any(error is None for error in got_errors):
         raise AssertionError(f"{name}: return the TD error (target - old Q(s, a)); it returned None")
-    expect(got_errors, expected_errors, what=f"{name}: the returned TD error", mistakes={
-        "returns alpha * TD error; return the TD error itself": np.multiply(alphas, expected_errors),
-        "returns the new Q(s, a); return the TD error": expected,
+    expect(got_errors, key["errors"], what=f"{name}: the returned TD error", mistakes={
+        "returns alpha * TD error; return the TD error itself": alphas * key["errors"],
+        "returns the new Q(s, a); return the TD error": key["updated"],
     })
-
-
-def _moved_towards(target_of):
-    """The Q(s, a) that a wrong target would give, with the right learning-rate step."""
-    def wrong(q_table, args):
-        old = q_table[args["state"], args["action"]]
-        return old + args["alpha"] * (target_of(q_table, args) - old)
-    return wrong
-
-
-def _future(q_table, args, value_of_next):
-    return 0.0 if args["terminated"] else args["gamma"] * value_of_next(q_table, args)
 
 
 def q_learning_update(student, seed: int = 0) -> None:
     """Check ``q_learning_update(q_table, state, action, reward, next_state, terminated, alpha, gamma)``."""
-    best_next = lambda q, args: q[args["next_state"]].max()
-    mistakes = {
-        "bootstraps from a terminal state: when terminated, the target is just the reward":
-            _moved_towards(lambda q, args: args["reward"] + args["gamma"] * best_next(q, args)),
-        "uses Q(s', a) for the next state; Q-learning bootstraps from max over a' of Q(s', a')":
-            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
-        "uses min over a' of Q(s', a'); the target takes the max":
-            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].min())),
-        "drops the discount: the next state's value is multiplied by gamma":
-            _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else best_next(q, args))),
-    }
-    _check_update(student, tabular.q_learning_update, "q_learning_update", mistakes, seed, with_next_action=False)
+    _check_update(student, "q_learning_update", seed, with_next_action=False)
     passed("q_learning_update", "target r + gamma max Q(s', .), no bootstrap from terminal states")
 
 
 def sarsa_update(student, seed: int = 0) -> None:
     """Check ``sarsa_update(q_table, state, action, reward, next_state, next_action, terminated, alpha, gamma)``."""
-    mistakes = {
-        "uses max over a' of Q(s', a'), which is Q-learning's target; SARSA uses Q(s', next_action)":
-            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].max())),
-        "bootstraps from a terminal state: when terminated, the target is just the reward":
-            _moved_towards(lambda q, args: args["reward"] + args["gamma"] * q[args["next_state"], args["next_action"]]),
-        "uses Q(s', action) instead of Q(s', next_action)":
-            _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
-    }
-    _check_update(student, tabular.sarsa_update, "sarsa_update", mistakes, seed, with_next_action=True)
+    _check_update(student, "sarsa_update", seed, with_next_action=True)
     passed("sarsa_update", "target r + gamma Q(s', a'), no bootstrap from terminal states")
 
 
 # ----------------------------------------------------------------- epsilon schedule
-def linear_epsilon(student, seed: int = 0) -> None:
-    """Check ``linear_epsilon(episode, n_episodes, start, end, decay_fraction) -> float``."""
-    name = "linear_epsilon"
+def schedule_settings(seed: int) -> list[tuple[int, float, float, float]]:
+    """``(n_episodes, start, end, decay_fraction)`` of the schedules a check tries: two fixed, one drawn."""
     rng = np.random.default_rng(seed)
     settings = [(1000, 1.0, 0.05, 0.5), (10, 0.5, 0.1, 1.0)]
     settings.append((int(rng.integers(50, 500)), float(rng.uniform(0.5, 1)), float(rng.uniform(0, 0.2)),
                      float(rng.uniform(0.2, 0.9))))
-    for n_episodes, start, end, fraction in settings:
-        episodes = np.arange(n_episodes + 1)
-        got = [run_student(student, int(e), n_episodes, start, end, fraction) for e in episodes]
-        expected = [tabular.linear_epsilon(int(e), n_episodes, start, end, fraction) for e in episodes]
-        unclamped = start + episodes / (fraction * n_episodes) * (end - start)
-        expect(got, expected, atol=1e-9,
+    return settings
+
+
+def linear_epsilon(student, seed: int = 0) -> None:
+    """Check ``linear_epsilon(episode, n_episodes, start, end, decay_fraction) -> float``."""
+    name = "linear_epsilon"
+    key = answer("qlearning.linear_epsilon", seed=seed)
+    for (n_episodes, start, end, fraction), values in zip(schedule_settings(seed), key):
+        got = [run_student(student, int(e), n_episodes, start, end, fraction) for e in range(n_episodes + 1)]
+        expect(got, values["expected"], atol=1e-9,
                what=f"{name}(episode, n_episodes={n_episodes}, start={start:.3g}, end={end:.3g}, "
                     f"decay_fraction={fraction:.3g}) over episodes 0..{n_episodes}",
-               mistakes={
-                   "keeps falling after the decay: epsilon stays at `end` once the decay is over":
-                       unclamped if fraction < 1 else np.nan,
-                   "decays over all n_episodes; it should reach `end` after decay_fraction * n_episodes":
-                       start + episodes / n_episodes * (end - start),
-                   "runs from end to start; epsilon starts high (explore) and falls":
-                       end + np.minimum(episodes / (fraction * n_episodes), 1) * (start - end),
-               })
+               mistakes=values["mistakes"])
     passed(name, "start -> end linearly, then constant")
 
 

@@ -17,7 +17,8 @@ import torch
 from rl_course import envs, noise, td3
 from rl_course.buffers import ReplayBuffer
 from rl_course.checks._core import close, expect, passed, run_student
-from rl_course.checks.dqn import make_batch, masking_mistakes
+from rl_course.checks.dqn import make_batch
+from rl_course.checks.key.dqn import masking_mistakes
 from rl_course.networks import Actor, Critic
 
 LOW, HIGH = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0])  # CarRacing: steer, gas, brake

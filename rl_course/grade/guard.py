@@ -6,7 +6,8 @@ before any student code. From then on:
 - writes outside the working folder (open for writing, remove, rename, mkdir,
   ...) raise ``PermissionError``;
 - reading the instructor's notebooks, the other submissions, or the source of
-  the library modules that hold the reference solutions raises ``PermissionError``;
+  the library modules that hold the reference solutions or the checks' answer
+  key raises ``PermissionError``;
 - starting programs raises ``PermissionError`` (except the ffmpeg that
   ``rl_course.video`` runs to encode a video);
 - a reference solution of this notebook's TODOs (``rl_course.tabular.epsilon_greedy``,
@@ -82,7 +83,7 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
     """
     lesson_files = _wrap_reference_solutions(set(solution_names))
     _checks_as_installed.update(_checks_now())
-    denied = {os.path.realpath(path) for path in [*denied_reads, *lesson_files]}
+    denied = {os.path.realpath(path) for path in [*denied_reads, *lesson_files, *_answer_key_files()]}
     work_folder = os.path.realpath(work_folder)
     allowed_programs = {os.path.realpath(_ffmpeg())} if _ffmpeg() else set()
 
@@ -157,6 +158,19 @@ def _ffmpeg() -> str | None:
         return imageio_ffmpeg.get_ffmpeg_exe()
     except (ImportError, RuntimeError):  # no ffmpeg: then no program runs at all
         return None
+
+
+def _answer_key_files() -> list[str]:
+    """Import every module of the checks' answer key (the checks use them later) and return their files.
+
+    They hold the solutions and the mistakes' formulas, so the notebook may not read them.
+    """
+    import rl_course.checks.key as key
+    files = []
+    for info in pkgutil.iter_modules(key.__path__):
+        module = importlib.import_module(f"{key.__name__}.{info.name}")
+        files += [module.__file__, importlib.util.cache_from_source(module.__file__)]
+    return files
 
 
 def _defining_modules(names: set[str]) -> list:

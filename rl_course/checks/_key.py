@@ -1,0 +1,52 @@
+"""The answer key: what the reference solution, and each known mistake, gives on a check's inputs.
+
+A check builds its inputs from its parameters (a seed, a size), calls
+``answer("module.check", seed=..., ...)`` for the values to compare the
+student's with, and runs the student's function on the same inputs. In the
+instructor edition ``rl_course.checks.key`` computes those values: it holds
+the reference solutions and the formulas of the mistakes, so the student
+edition does not ship it. There ``answer`` reads the values the release
+recorded (``recorded_key.pkl``) for the parameters its visible checks use.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pickle
+from pathlib import Path
+
+RECORDED_KEY = Path(__file__).with_name("recorded_key.pkl")
+_recorded: dict | None = None  # the student edition's recorded answers, loaded once
+
+
+class MissingAnswer(LookupError):
+    """The student edition has no recorded answer for these parameters."""
+
+
+def entry(check: str, parameters: dict) -> tuple:
+    """The key of one answer: the check's name and its parameters, in a fixed order."""
+    return (check, tuple(sorted(parameters.items())))
+
+
+def answer(check: str, **parameters):
+    """The answer key's values for ``check`` (``"module.function"`` of ``rl_course.checks.key``) on ``parameters``."""
+    module, function = check.split(".")
+    try:
+        key = importlib.import_module(f"rl_course.checks.key.{module}")
+    except ModuleNotFoundError as error:
+        if not (error.name or "").startswith("rl_course.checks.key"):
+            raise  # the key is there, but something it imports is missing: not the student edition
+        return _recorded_answer(check, parameters)  # the student edition: no solutions, their recorded values
+    return getattr(key, function)(**parameters)
+
+
+def _recorded_answer(check: str, parameters: dict):
+    global _recorded
+    if _recorded is None:
+        _recorded = pickle.loads(RECORDED_KEY.read_bytes())
+    try:
+        return _recorded[entry(check, parameters)]
+    except KeyError:
+        known = sorted(str(dict(p)) for name, p in _recorded if name == check)
+        raise MissingAnswer(f"{check}: this edition's checks carry answers for {', '.join(known) or 'no inputs'}, "
+                            f"not for {parameters}; call the check with the arguments the notebook gives it") from None

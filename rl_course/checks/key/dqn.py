@@ -1,0 +1,99 @@
+"""Answers of notebook 02's checks: acting, the TD targets and the update step."""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from rl_course import dqn
+from rl_course.checks.dqn import acting_inputs, flat_parameters, fresh_sgd, target_inputs, update_inputs
+
+
+def epsilon_greedy_action(seed: int) -> dict:
+    """The greedy action on each observation, and the argmin that a reversed comparison picks."""
+    q_net, observations = acting_inputs(seed)
+    with torch.no_grad():
+        q_values = q_net(torch.as_tensor(observations))
+    return {"greedy": q_values.argmax(dim=1).numpy(), "argmin": q_values.argmin(dim=1).numpy()}
+
+
+def masking_mistakes(batch, next_values, gamma) -> dict:
+    """The targets that the classic masking and discount mistakes produce, given the next-state values."""
+    r, done, cut = batch.rewards, batch.terminated, batch.truncated
+    return {
+        "bootstraps from terminal states: multiply the next value by (1 - terminated)": r + gamma * next_values,
+        "stops bootstrapping at truncation too: a time limit is not a terminal state, mask with terminated only":
+            r + gamma * (1 - torch.clamp(done + cut, max=1)) * next_values,
+        "the mask is reversed: bootstrap where the episode continues, (1 - terminated), not where it ended":
+            r + gamma * done * next_values,
+        "drops the discount gamma": r + (1 - done) * next_values,
+        "masks with truncated instead of terminated: only termination ends the bootstrap":
+            r + gamma * (1 - cut) * next_values,
+    }
+
+
+def _as_arrays(expected, mistakes: dict) -> dict:
+    return {"expected": expected.numpy(), "mistakes": {message: wrong.numpy() for message, wrong in mistakes.items()}}
+
+
+def td_target(seed: int, size: int) -> dict:
+    batch, target_q_net, gamma = target_inputs(seed, size, double=False)
+    with torch.no_grad():
+        next_q = target_q_net(batch.next_observations)
+    mistakes = masking_mistakes(batch, next_q.max(dim=1).values, gamma)
+    future = lambda values: batch.rewards + gamma * (1 - batch.terminated) * values
+    mistakes["uses the mean over next actions; DQN takes the max"] = future(next_q.mean(dim=1))
+    mistakes["uses the min over next actions; DQN takes the max"] = future(next_q.min(dim=1).values)
+    return _as_arrays(dqn.td_target(batch, target_q_net, gamma), mistakes)
+
+
+def double_dqn_target(seed: int, size: int) -> dict:
+    batch, q_net, target_q_net, gamma = target_inputs(seed, size, double=True)
+    with torch.no_grad():
+        online, target = q_net(batch.next_observations), target_q_net(batch.next_observations)
+    chosen = target.gather(1, online.argmax(dim=1, keepdim=True)).squeeze(1)
+    mistakes = masking_mistakes(batch, chosen, gamma)
+    future = lambda values: batch.rewards + gamma * (1 - batch.terminated) * values
+    mistakes.update({
+        "this is the plain DQN target (max of the target network); let the online network choose a'":
+            future(target.max(dim=1).values),
+        "the online network both chooses and values a'; value it with the target network": future(online.max(dim=1).values),
+        "the networks are swapped: the online network chooses a', the target network values it":
+            future(online.gather(1, target.argmax(dim=1, keepdim=True)).squeeze(1)),
+    })
+    return _as_arrays(dqn.double_dqn_target(batch, q_net, target_q_net, gamma), mistakes)
+
+
+def _one_step(q_net, batch, targets, max_grad_norm, *, loss_fn=F.smooth_l1_loss, zero_grad=True, clip=True,
+              gather=True):
+    """The parameters after one SGD step of a (possibly mistaken) update, on copies, and its loss."""
+    q_net = copy.deepcopy(q_net)
+    optimizer = fresh_sgd(q_net)
+    if zero_grad:
+        optimizer.zero_grad()
+    all_q = q_net(batch.observations)
+    q = all_q.gather(1, batch.actions.unsqueeze(1)).squeeze(1) if gather else all_q.max(dim=1).values
+    loss = loss_fn(q, targets)
+    loss.backward()
+    if clip:
+        nn.utils.clip_grad_norm_(q_net.parameters(), max_grad_norm)
+    optimizer.step()
+    return flat_parameters(q_net), loss.item()
+
+
+def dqn_update(seed: int) -> dict:
+    """The weights and loss after one step with the Huber loss, and with the squared error (also accepted)."""
+    q_net, batch, targets, max_grad_norm = update_inputs(seed)
+    huber, huber_loss = _one_step(q_net, batch, targets, max_grad_norm)
+    mse, mse_loss = _one_step(q_net, batch, targets, max_grad_norm, loss_fn=F.mse_loss)
+    return {"huber": huber, "huber_loss": huber_loss, "mse": mse, "mse_loss": mse_loss, "mistakes": {
+        "forgets optimizer.zero_grad(): gradients of earlier steps are added to this one":
+            _one_step(q_net, batch, targets, max_grad_norm, zero_grad=False)[0],
+        "does not clip the gradient norm: call nn.utils.clip_grad_norm_(q_net.parameters(), max_grad_norm) "
+        "between backward() and step()": _one_step(q_net, batch, targets, max_grad_norm, clip=False)[0],
+        "fits max_a Q(s, a); the loss is on Q(s, a) of the action taken: q_net(obs).gather(1, actions.unsqueeze(1))":
+            _one_step(q_net, batch, targets, max_grad_norm, gather=False)[0],
+    }}

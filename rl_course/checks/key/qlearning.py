@@ -1,0 +1,89 @@
+"""Answers of notebook 01's checks: the TD updates and the epsilon schedule."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rl_course import tabular
+from rl_course.checks.qlearning import schedule_settings, update_inputs
+
+
+def _moved_towards(target_of):
+    """The Q(s, a) that a wrong target would give, with the right learning-rate step."""
+    def wrong(q_table, args):
+        old = q_table[args["state"], args["action"]]
+        return old + args["alpha"] * (target_of(q_table, args) - old)
+    return wrong
+
+
+def _future(q_table, args, value_of_next):
+    return 0.0 if args["terminated"] else args["gamma"] * value_of_next(q_table, args)
+
+
+def _best_next(q_table, args):
+    return q_table[args["next_state"]].max()
+
+
+Q_LEARNING_MISTAKES = {
+    "bootstraps from a terminal state: when terminated, the target is just the reward":
+        _moved_towards(lambda q, args: args["reward"] + args["gamma"] * _best_next(q, args)),
+    "uses Q(s', a) for the next state; Q-learning bootstraps from max over a' of Q(s', a')":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
+    "uses min over a' of Q(s', a'); the target takes the max":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].min())),
+    "drops the discount: the next state's value is multiplied by gamma":
+        _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else _best_next(q, args))),
+}
+
+SARSA_MISTAKES = {
+    "uses max over a' of Q(s', a'), which is Q-learning's target; SARSA uses Q(s', next_action)":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, _best_next)),
+    "bootstraps from a terminal state: when terminated, the target is just the reward":
+        _moved_towards(lambda q, args: args["reward"] + args["gamma"] * q[args["next_state"], args["next_action"]]),
+    "uses Q(s', action) instead of Q(s', next_action)":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
+}
+
+
+def _update_answers(reference, mistakes: dict, with_next_action: bool, seed: int) -> dict:
+    """Per test transition: the old and updated Q(s, a), the TD error, alpha, and each mistake's Q(s, a)."""
+    old, updated, errors, alphas = [], [], [], []
+    wrong = {message: [] for message in mistakes}
+    for q_table, positional, args in update_inputs(seed, with_next_action):
+        table = q_table.copy()
+        errors.append(reference(table, *positional))
+        s, a = args["state"], args["action"]
+        old.append(q_table[s, a])
+        updated.append(table[s, a])
+        alphas.append(args["alpha"])
+        for message, mistake in mistakes.items():
+            wrong[message].append(mistake(q_table, args))
+    return {"old": np.array(old), "updated": np.array(updated), "errors": np.array(errors),
+            "alphas": np.array(alphas), "mistakes": {message: np.array(v) for message, v in wrong.items()}}
+
+
+def q_learning_update(seed: int) -> dict:
+    return _update_answers(tabular.q_learning_update, Q_LEARNING_MISTAKES, False, seed)
+
+
+def sarsa_update(seed: int) -> dict:
+    return _update_answers(tabular.sarsa_update, SARSA_MISTAKES, True, seed)
+
+
+def linear_epsilon(seed: int) -> list[dict]:
+    """Per schedule: epsilon at every episode 0..n_episodes, and what each known mistake gives."""
+    answers = []
+    for n_episodes, start, end, fraction in schedule_settings(seed):
+        episodes = np.arange(n_episodes + 1)
+        unclamped = start + episodes / (fraction * n_episodes) * (end - start)
+        answers.append({
+            "expected": np.array([tabular.linear_epsilon(int(e), n_episodes, start, end, fraction) for e in episodes]),
+            "mistakes": {
+                "keeps falling after the decay: epsilon stays at `end` once the decay is over":
+                    unclamped if fraction < 1 else np.nan,
+                "decays over all n_episodes; it should reach `end` after decay_fraction * n_episodes":
+                    start + episodes / n_episodes * (end - start),
+                "runs from end to start; epsilon starts high (explore) and falls":
+                    end + np.minimum(episodes / (fraction * n_episodes), 1) * (start - end),
+            }})
+    return answers
