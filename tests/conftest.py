@@ -2,6 +2,7 @@
 
 import importlib
 import pickle
+import pkgutil
 import sys
 from pathlib import Path
 
@@ -53,7 +54,9 @@ def edition(request, monkeypatch):
     """Run a check test twice: with the answer key package, and without it, from recorded answers only."""
     from rl_course.checks import _key
     if request.param == "student edition":
-        modules = {name: importlib.import_module(f"rl_course.checks.key.{name}") for name in ("qlearning", "dqn")}
+        import rl_course.checks.key as key
+        modules = {info.name: importlib.import_module(f"{key.__name__}.{info.name}")
+                   for info in pkgutil.iter_modules(key.__path__)}
         monkeypatch.setattr(_key, "_recorded", AnswersOnDemand(modules))
         for name in [name for name in sys.modules if name.startswith("rl_course.checks.key")]:
             monkeypatch.setitem(sys.modules, name, None)  # importing the key now fails, as in the student edition

@@ -7,7 +7,8 @@ import inspect
 import pytest
 
 from rl_course import check, dqn, tabular
-from rl_course.checks import _key, dqn as dqn_checks, qlearning as qlearning_checks
+from rl_course.checks import _key, atari as atari_checks, ddpg as ddpg_checks, dqn as dqn_checks
+from rl_course.checks import qlearning as qlearning_checks
 from rl_course.grade.answer_key import solution_names
 from tests.conftest import NOTEBOOKS, read
 
@@ -31,7 +32,10 @@ def test_a_check_called_with_unrecorded_parameters_says_which_it_has(edition, mo
         check.td_target(dqn.td_target, seed=5)
 
 
-@pytest.mark.parametrize("module", [qlearning_checks, dqn_checks], ids=["qlearning", "dqn"])
+CONVERTED = [qlearning_checks, dqn_checks, atari_checks, ddpg_checks]
+
+
+@pytest.mark.parametrize("module", CONVERTED, ids=lambda module: module.__name__.rsplit(".", 1)[1])
 def test_a_check_module_calls_no_solution_and_no_key_directly(module):
     """Solutions and the key reach a converted check only through ``answer``: the student edition has neither."""
     lessons = {name for path in NOTEBOOKS for name in solution_names(read(path))}
@@ -39,5 +43,5 @@ def test_a_check_module_calls_no_solution_and_no_key_directly(module):
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     assert not any(name.startswith("rl_course.checks.key") for name in imported)
     used = {node.attr for node in ast.walk(tree) if isinstance(node, ast.Attribute)
-            and isinstance(node.value, ast.Name) and node.value.id in {"tabular", "dqn", "ddpg", "td3", "networks"}}
+            and isinstance(node.value, ast.Name) and node.value.id in {"tabular", "dqn", "ddpg", "td3", "networks", "buffers", "noise", "envs", "frames"}}
     assert not used & lessons, f"{module.__name__} calls the solutions {sorted(used & lessons)}"

@@ -8,6 +8,8 @@ from torch import nn
 from rl_course import buffers, check, frames
 from rl_course.networks import NatureCNN
 
+pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
+
 
 def test_frame_stack_accepts_the_solution(capsys):
     check.frame_stack(frames.initial_frame_stack, frames.next_frame_stack)

@@ -9,6 +9,8 @@ import torch
 from rl_course import agents, check, ddpg, networks, noise
 from tests.conftest import caught
 
+pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
+
 
 
 @pytest.mark.parametrize("check_function, solution", [

@@ -9,6 +9,7 @@ from torch import nn
 
 from rl_course import buffers
 from rl_course.checks._core import expect, passed, run_student
+from rl_course.checks._key import answer
 from rl_course.envs import make_atari
 
 STACK = 4
@@ -113,7 +114,7 @@ def nature_cnn(network_class, seed: int = 0) -> None:
     passed(name, "32x8s4, 64x4s2, 64x3s1, 3136 -> 512 -> n_actions, uint8 scaled inside")
 
 
-def _stored_pong_rollout(seed: int, episodes: int = 4, episode_frames: int = 120, capacity: int = 64):
+def stored_pong_rollout(seed: int, episodes: int = 4, episode_frames: int = 120, capacity: int = 64):
     """A seeded random Pong rollout through a small ``FrameReplayBuffer`` (short episodes, a wrapped ring).
 
     Returns the buffer, the absolute indices of the newest frames of the transitions
@@ -140,23 +141,14 @@ def _stored_pong_rollout(seed: int, episodes: int = 4, episode_frames: int = 120
 def stack_window(student, seed: int = 0) -> None:
     """Check ``stack_window(newest, episode_start, k) -> (batch, k + 1)`` frame indices on a real Pong buffer."""
     name = "stack_window"
-    buffer, newest, starts, expected_stacks = _stored_pong_rollout(seed)
+    buffer, newest, starts, expected_stacks = stored_pong_rollout(seed)
     window = run_student(student, newest.copy(), starts.copy(), STACK)
     if not isinstance(window, np.ndarray) or window.shape != (len(newest), STACK + 1):
         shape = window.shape if isinstance(window, np.ndarray) else type(window).__name__
         raise AssertionError(f"{name}: return an array of shape (batch, k + 1) = {(len(newest), STACK + 1)}, got "
                              f"{shape}: k frames for the observation and one more, the newest, for the next one")
-    offsets = np.arange(-STACK, 1)
-    expect(window, buffers.stack_window(newest, starts, STACK), what=name, mistakes={
-        "reaches into the previous episode; clamp each index to the episode's first frame (np.maximum)":
-            newest[:, None] + offsets,
-        "clamps with np.minimum; indices before the episode's first frame must be raised to it (np.maximum)":
-            np.minimum(newest[:, None] + offsets, starts[:, None]),
-        "lists the frames newest first; the stack keeps them oldest first, newest last":
-            np.maximum(newest[:, None] + offsets, starts[:, None])[:, ::-1],
-        "is one frame late: the window ends at the newest frame, newest - k .. newest":
-            np.maximum(newest[:, None] + offsets + 1, starts[:, None]),
-    })
+    key = answer("atari.stack_window", seed=seed)
+    expect(window, key["expected"], what=name, mistakes=key["mistakes"])
     frames = buffer.frames[window % buffer.capacity]
     for (observation, next_observation), rebuilt in zip(expected_stacks, frames):
         if not (np.array_equal(rebuilt[:-1], observation) and np.array_equal(rebuilt[1:], next_observation)):
