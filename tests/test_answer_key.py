@@ -7,8 +7,7 @@ import inspect
 import pytest
 
 from rl_course import check, dqn, tabular
-from rl_course.checks import _key, atari as atari_checks, ddpg as ddpg_checks, dqn as dqn_checks
-from rl_course.checks import qlearning as qlearning_checks
+from rl_course.checks import _key, atari, bipedal, ddpg, dqn as dqn_checks, qlearning, td3
 from rl_course.grade.answer_key import solution_names
 from tests.conftest import NOTEBOOKS, read
 
@@ -32,10 +31,8 @@ def test_a_check_called_with_unrecorded_parameters_says_which_it_has(edition, mo
         check.td_target(dqn.td_target, seed=5)
 
 
-CONVERTED = [qlearning_checks, dqn_checks, atari_checks, ddpg_checks]
-
-
-@pytest.mark.parametrize("module", CONVERTED, ids=lambda module: module.__name__.rsplit(".", 1)[1])
+@pytest.mark.parametrize("module", [qlearning, dqn_checks, atari, ddpg, td3, bipedal],
+                         ids=lambda module: module.__name__.rsplit(".", 1)[1])
 def test_a_check_module_calls_no_solution_and_no_key_directly(module):
     """Solutions and the key reach a converted check only through ``answer``: the student edition has neither."""
     lessons = {name for path in NOTEBOOKS for name in solution_names(read(path))}

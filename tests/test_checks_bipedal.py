@@ -10,6 +10,8 @@ import torch
 from rl_course import check, envs, td3
 from rl_course.networks import Actor, Critic
 
+pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
+
 
 def test_the_solutions_pass(capsys):
     check.vector_networks(td3.vector_networks)

@@ -8,6 +8,8 @@ import torch.nn.functional as F
 from rl_course import check, envs, td3
 from rl_course.ddpg import actor_loss
 
+pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
+
 
 def test_the_library_solutions_pass(capsys):
     check.smoothed_target_action(td3.smoothed_target_action)

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from rl_course.checks._core import passed, run_student
+from rl_course.checks._key import answer
 from rl_course.networks import Actor, Critic
 
 OBS_DIM, LOW, HIGH = 24, -np.ones(4, dtype=np.float32), np.ones(4, dtype=np.float32)  # BipedalWalker
@@ -48,23 +49,27 @@ def vector_networks(student, seed: int = 0) -> None:
     passed(name, "an actor and two separately initialised critics, 400-300 each")
 
 
+def policy_inputs(seed: int) -> tuple:
+    """A small actor for the walker's bounds and one observation ``(24,)``."""
+    torch.manual_seed(seed)
+    actor = Actor(OBS_DIM, LOW, HIGH, hidden=(32,))
+    return actor, np.random.default_rng(seed).normal(size=OBS_DIM).astype(np.float32)
+
+
 def deterministic_policy(student, seed: int = 0) -> None:
     """Check ``deterministic_policy(actor) -> policy(observation) -> action``: no noise, no gradient."""
     name = "deterministic_policy"
-    torch.manual_seed(seed)
-    actor = Actor(OBS_DIM, LOW, HIGH, hidden=(32,))
+    actor, observation = policy_inputs(seed)
+    key = answer("bipedal.deterministic_policy", seed=seed)
     policy = run_student(student, actor)
     if not callable(policy):
         raise AssertionError(f"{name}: return a function observation -> action")
-    observation = np.random.default_rng(seed).normal(size=OBS_DIM).astype(np.float32)
     action = run_student(policy, observation)
     if not isinstance(action, np.ndarray) or action.shape != (4,):
         raise AssertionError(f"{name}: the policy must return a NumPy array of shape (4,), one action, got "
                              f"{getattr(action, 'shape', type(action).__name__)}; drop the batch dimension with [0] "
                              "and convert with .numpy()")
-    with torch.no_grad():
-        expected = actor(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
-    if not np.allclose(action, expected, atol=1e-6):
+    if not np.allclose(action, key["mu"], atol=1e-6):
         raise AssertionError(f"{name}: the action is not the actor's mu(s); evaluation runs the policy itself, "
                              "without exploration noise")
     if not np.array_equal(action, run_student(policy, observation)):

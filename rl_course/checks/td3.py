@@ -3,28 +3,26 @@
 The target-policy-smoothing noise is random, so its check tests properties
 (bounded by the clip, fresh per sample, clipped to the action bounds, of the
 right spread) instead of exact values; everything else is compared exactly
-with the library's ``rl_course.td3``.
+with the reference solution's values (``answer``).
 """
 
 from __future__ import annotations
-
-import copy
 
 import gymnasium as gym
 import numpy as np
 import torch
 
-from rl_course import envs, noise, td3
+from rl_course import noise
 from rl_course.buffers import ReplayBuffer
 from rl_course.checks._core import close, expect, passed, run_student
+from rl_course.checks._key import answer
 from rl_course.checks.dqn import make_batch
-from rl_course.checks.key.dqn import masking_mistakes
 from rl_course.networks import Actor, Critic
 
 LOW, HIGH = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0])  # CarRacing: steer, gas, brake
 
 
-def _networks(seed: int, obs_dim: int = 4):
+def networks_for(seed: int, obs_dim: int = 4):
     torch.manual_seed(seed)
     actor = Actor(obs_dim, LOW, HIGH, hidden=(16,))
     critics = [Critic(obs_dim, len(LOW), hidden=(16,)) for _ in range(2)]
@@ -34,7 +32,7 @@ def _networks(seed: int, obs_dim: int = 4):
 def smoothed_target_action(student, seed: int = 0) -> None:
     """Check ``smoothed_target_action(target_actor, next_observations, target_noise, noise_clip)``."""
     name = "smoothed_target_action"
-    actor, _ = _networks(seed)
+    actor, _ = networks_for(seed)
     observations = torch.randn(4096, 4, generator=torch.Generator().manual_seed(seed))
     mu = actor(observations).detach()
     torch.manual_seed(seed)
@@ -65,40 +63,42 @@ def smoothed_target_action(student, seed: int = 0) -> None:
     passed(name, "mu'(s') plus clipped Gaussian noise, fresh per sample, within the action bounds")
 
 
-def clipped_double_q_target(student, seed: int = 0) -> None:
-    """Check ``clipped_double_q_target(batch, target_critic1, target_critic2, next_actions, gamma)``."""
-    name = "clipped_double_q_target"
-    actor, (critic1, critic2) = _networks(seed)
+def clipped_target_inputs(seed: int) -> tuple:
+    """A batch of 16, two target critics that are each the smaller on some transitions, a' and gamma."""
+    actor, (critic1, critic2) = networks_for(seed)
     batch = make_batch(seed, 16, obs_dim=4)
     batch = type(batch)(**{**vars(batch), "actions": actor(batch.observations).detach()})
     next_actions = actor(batch.next_observations).detach()
     with torch.no_grad():  # centre critic 2 on critic 1, so that each is the smaller one on some transitions
         offset = critic1(batch.next_observations, next_actions) - critic2(batch.next_observations, next_actions)
         critic2.body[-1].bias += offset.median()
-    gamma = 0.9
-    targets = run_student(student, batch, critic1, critic2, next_actions, gamma)
+    return batch, critic1, critic2, next_actions, 0.9
+
+
+def clipped_double_q_target(student, seed: int = 0) -> None:
+    """Check ``clipped_double_q_target(batch, target_critic1, target_critic2, next_actions, gamma)``."""
+    name = "clipped_double_q_target"
+    key = answer("td3.clipped_double_q_target", seed=seed)
+    targets = run_student(student, *clipped_target_inputs(seed))
     if not isinstance(targets, torch.Tensor) or targets.shape != (16,):
         raise AssertionError(f"{name}: return one target per transition, shape (16,)")
     if targets.requires_grad:
         raise AssertionError(f"{name}: the target carries a gradient; compute it under torch.no_grad()")
-    with torch.no_grad():
-        q1, q2 = critic1(batch.next_observations, next_actions), critic2(batch.next_observations, next_actions)
-    bootstrap = lambda next_q: batch.rewards + gamma * (1 - batch.terminated) * next_q
-    expect(targets.numpy(), td3.clipped_double_q_target(batch, critic1, critic2, next_actions, gamma).numpy(),
-           what=name, atol=1e-6, mistakes={
-               "takes the max of the two critics; TD3 takes the min, against overestimation": bootstrap(torch.max(q1, q2)),
-               "averages the two critics; take the min": bootstrap((q1 + q2) / 2),
-               "uses target critic 1 only; the target is the min of both": bootstrap(q1),
-               "uses target critic 2 only; the target is the min of both": bootstrap(q2),
-               **masking_mistakes(batch, torch.min(q1, q2), gamma)})
+    expect(targets.numpy(), key["expected"], what=name, atol=1e-6, mistakes=key["mistakes"])
     passed(name, "r + gamma (1 - terminated) min(Q1', Q2')(s', a'), without gradient")
+
+
+def exploration_inputs(seed: int) -> tuple:
+    """An actor for CarRacing's bounds and one observation ``(4,)`` (the noise of draw i is seeded seed + i)."""
+    actor, _ = networks_for(seed)
+    return actor, np.random.default_rng(seed).normal(size=4).astype(np.float32)
 
 
 def exploration_action(student, seed: int = 0) -> None:
     """Check ``exploration_action(actor, observation, noise, low, high) -> (action_dim,)`` float32."""
     name = "exploration_action"
-    actor, _ = _networks(seed)
-    observation = np.random.default_rng(seed).normal(size=4).astype(np.float32)
+    actor, observation = exploration_inputs(seed)
+    key = answer("td3.exploration_action", seed=seed)
     actions = []
     for draw in range(200):
         action = run_student(student, actor, observation, noise.GaussianNoise(3, 0.8, seed + draw), LOW, HIGH)
@@ -109,19 +109,13 @@ def exploration_action(student, seed: int = 0) -> None:
     actions = np.array(actions)
     if (actions < LOW - 1e-6).any() or (actions > HIGH + 1e-6).any():
         raise AssertionError(f"{name}: actions leave [low, high]; clip mu(s) + noise to the action bounds")
-    expected = np.array([td3.exploration_action(actor, observation, noise.GaussianNoise(3, 0.8, seed + draw), LOW, HIGH)
-                         for draw in range(200)])
-    mu = actor(torch.as_tensor(observation).unsqueeze(0))[0].detach().numpy()
-    expect(actions, expected, what=name, atol=1e-5, mistakes={
-        "adds no noise; exploring means mu(s) + noise.sample()": np.tile(mu, (200, 1)),
-        "clips before adding the noise; add, then clip": np.array([
-            np.clip(mu, LOW, HIGH) + noise.GaussianNoise(3, 0.8, seed + draw).sample() for draw in range(200)])})
+    expect(actions, key["expected"], what=name, atol=1e-5, mistakes=key["mistakes"])
     if actions.dtype != np.float32:
         raise AssertionError(f"{name}: return float32 (the environment's action dtype), got {actions.dtype}")
     passed(name, "mu(s) + noise, clipped to the action bounds")
 
 
-def _agent(agent_class, seed: int):
+def small_agent(agent_class, seed: int):
     """A small TD3 agent on Pendulum with a replay buffer of random transitions."""
     env = gym.make("Pendulum-v1")
     torch.manual_seed(seed)
@@ -139,32 +133,32 @@ def _agent(agent_class, seed: int):
                        update_freq=2, lr_actor=1e-2, lr_critic=1e-2)
 
 
-def _parameters(agent) -> dict[str, np.ndarray]:
+def parameters_of(agent) -> dict[str, np.ndarray]:
     return {name: torch.cat([p.detach().flatten() for p in network.parameters()]).numpy().copy()
             for name, network in agent.networks.items()}
 
 
-def _one_update(agent, step: int) -> dict[str, np.ndarray]:
+def one_update(agent, step: int) -> dict[str, np.ndarray]:
     agent.total_time_step = step
     torch.manual_seed(step)
     agent.update()
-    return _parameters(agent)
+    return parameters_of(agent)
 
 
 def td3_update(agent_class, seed: int = 0) -> None:
-    """Check a ``TD3BaseAgent`` subclass's learning step against ``rl_course.td3.TD3Agent``, step by step.
+    """Check a ``TD3BaseAgent`` subclass's learning step against the reference TD3 agent, step by step.
 
     Same networks, same batches, same smoothing noise: after each of four
     updates (two with the delayed actor step, two without) every network
     must equal the reference agent's.
     """
     name = "TD3Agent.update_behavior_network"
-    student = run_student(_agent, agent_class, seed)
-    reference = _agent(td3.TD3Agent, seed)
-    before = _parameters(student)
+    student = run_student(small_agent, agent_class, seed)
+    key = answer("td3.td3_update", seed=seed)
+    before = parameters_of(student)
     for step in (1, 2, 3, 4):
-        got = run_student(_one_update, student, step)
-        want = _one_update(reference, step)
+        got = run_student(one_update, student, step)
+        want = key[step]
         for network in ("critic_net1", "critic_net2"):
             if close(got[network], before[network]):
                 raise AssertionError(f"{name}: {network} did not change at step {step}; update both critics every step")
@@ -192,7 +186,7 @@ def _hint(network: str) -> str:
             "the sign), with actor_opt")
 
 
-class _ScriptedCar(gym.Env):
+class ScriptedCar(gym.Env):
     """A stand-in for CarRacing: rewards 1.0 per frame and wheels on or off the track by a script."""
 
     observation_space = gym.spaces.Box(0, 255, (96, 96, 3), dtype=np.uint8)
@@ -220,22 +214,25 @@ class _ScriptedCar(gym.Env):
         return np.zeros((96, 96, 3), dtype=np.uint8), 1.0, False, False, {}
 
 
+def grass_script(seed: int) -> list[int]:
+    """Wheels on the track after each frame of the scripted drive."""
+    if seed:  # another drive: the same kinds of frames in another order
+        return [4, 4] + [int(on) for on in np.random.default_rng(seed).choice([0, 0, 0, 1, 4], size=8)]
+    return [4, 4, 1, 0, 0, 4, 0, 0, 0, 0]
+
+
 def grass_penalty(student, seed: int = 0) -> None:
     """Check the wrapper ``GrassPenalty(env, penalty, patience)`` on a scripted car."""
     name = "GrassPenalty"
-    script = [4, 4, 1, 0, 0, 4, 0, 0, 0, 0]  # wheels on the track after each frame
-    if seed:  # another drive: the same kinds of frames in another order, so the expectations are recomputed
-        script = [4, 4] + list(np.random.default_rng(seed).choice([0, 0, 0, 1, 4], size=8))
-    env = run_student(student, _ScriptedCar(script), penalty=0.5, patience=3)
+    script = grass_script(seed)
+    env = run_student(student, ScriptedCar(script), penalty=0.5, patience=3)
     if not isinstance(env, gym.Wrapper):
         raise AssertionError(f"{name}: make it a gymnasium Wrapper around env")
     env.reset(seed=seed)
     steps = [run_student(env.step, env.action_space.sample()) for _ in range(len(script) - 1)]
     rewards, truncated = [step[1] for step in steps], [step[3] for step in steps]
-    reference = envs.GrassPenalty(_ScriptedCar(script), penalty=0.5, patience=3)
-    reference.reset(seed=seed)
-    expected = [reference.step(reference.action_space.sample()) for _ in range(len(script) - 1)]
-    expected_rewards, expected_truncated = [step[1] for step in expected], [step[3] for step in expected]
+    key = answer("td3.grass_penalty", seed=seed)
+    expected_rewards, expected_truncated = key["rewards"], key["truncated"]
     if 1 in script[1:-1] and rewards[script.index(1, 1) - 1] != 1.0:
         raise AssertionError(f"{name}: a car with one wheel on the track is not on the grass; penalise only when "
                              "all four wheels have no tiles")
@@ -248,7 +245,7 @@ def grass_penalty(student, seed: int = 0) -> None:
                                  "reset the count when a wheel touches the track")
         raise AssertionError(f"{name}: after patience = 3 frames in a row on the grass the step must be "
                              f"truncated; got truncated {truncated}, expected {expected_truncated}")
-    env = run_student(student, _ScriptedCar([4, 0, 0, 0]), penalty=0.5, patience=3)
+    env = run_student(student, ScriptedCar([4, 0, 0, 0]), penalty=0.5, patience=3)
     for _ in range(2):  # two frames on the grass, then a new episode: its first grass frame is its first
         env.reset(seed=seed)
         cut = [run_student(env.step, env.action_space.sample())[3] for _ in range(2)]
@@ -257,31 +254,26 @@ def grass_penalty(student, seed: int = 0) -> None:
     passed(name, "a penalty per frame with all wheels on the grass, cut after patience frames in a row")
 
 
-def critic_step(student, seed: int = 0) -> None:
-    """Check ``critic_step(critic, optimizer, batch, targets) -> loss``: one step on the squared TD error."""
-    name = "critic_step"
-    _, (critic, _) = _networks(seed)
-    reference = copy.deepcopy(critic)
+def critic_step_inputs(seed: int) -> tuple:
+    """A critic with a stale gradient of ones (a forgotten zero_grad would add it in), its SGD, a batch, targets."""
+    _, (critic, _) = networks_for(seed)
     batch = make_batch(seed, 16, obs_dim=4)
     batch = type(batch)(**{**vars(batch), "actions": torch.rand(16, 3, generator=torch.Generator().manual_seed(seed))})
     targets = torch.randn(16, generator=torch.Generator().manual_seed(seed + 1))
-    optimizer, reference_optimizer = (torch.optim.SGD(c.parameters(), lr=0.1) for c in (critic, reference))
-    for network in (critic, reference):  # a stale gradient that a forgotten zero_grad would add in
-        for parameter in network.parameters():
-            parameter.grad = torch.ones_like(parameter)
+    for parameter in critic.parameters():
+        parameter.grad = torch.ones_like(parameter)
+    return critic, torch.optim.SGD(critic.parameters(), lr=0.1), batch, targets
+
+
+def critic_step(student, seed: int = 0) -> None:
+    """Check ``critic_step(critic, optimizer, batch, targets) -> loss``: one step on the squared TD error."""
+    name = "critic_step"
+    critic, optimizer, batch, targets = critic_step_inputs(seed)
+    key = answer("td3.critic_step", seed=seed)
     loss = run_student(student, critic, optimizer, batch, targets)
-    expected_loss = td3.critic_step(reference, reference_optimizer, batch, targets)
-    after, expected = (torch.cat([p.detach().flatten() for p in c.parameters()]).numpy() for c in (critic, reference))
-    stale = copy.deepcopy(reference)
-    with torch.no_grad():
-        for parameter in stale.parameters():
-            parameter.sub_(0.1)  # what the stale gradient of ones would have added
-    expect(after, expected, what=f"{name}: the weights after one step", atol=1e-6, mistakes={
-        "the weights did not change; call optimizer.step() after loss.backward()":
-            torch.cat([p.detach().flatten() for p in _networks(seed)[1][0].parameters()]).numpy(),
-        "the old gradients were added in; call optimizer.zero_grad() before loss.backward()":
-            torch.cat([p.detach().flatten() for p in stale.parameters()]).numpy()})
+    after = torch.cat([p.detach().flatten() for p in critic.parameters()]).numpy()
+    expect(after, key["expected"], what=f"{name}: the weights after one step", atol=1e-6, mistakes=key["mistakes"])
     if not isinstance(loss, float):
         raise AssertionError(f"{name}: return the loss as a Python float (loss.item()), got {type(loss).__name__}")
-    expect(loss, expected_loss, what=f"{name}'s returned loss", atol=1e-6)
+    expect(loss, key["loss"], what=f"{name}'s returned loss", atol=1e-6)
     passed(name, "zero_grad, backward and step on the mean squared TD error")
