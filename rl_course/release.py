@@ -11,6 +11,8 @@ what the solutions produce; the outputs before it (setup, environment tours)
 are kept. Each edition records the instructor notebook it comes from in its
 metadata (``rl_course.notebook``), so that ``python -m rl_course.grade`` can
 match a submission to its answer key even when the student renamed the file.
+The library's student edition, without solutions, goes to ``package/``
+beside the notebooks (``rl_course.student_package``).
 """
 
 from __future__ import annotations
@@ -101,8 +103,11 @@ def student_notebook(notebook, name: str):
     return edition
 
 
-def release(source: Path, out: Path) -> list[Path]:
-    """Write the student edition of every notebook in ``source`` to ``out``; return the paths written."""
+def release(source: Path, out: Path, package: bool = True) -> list[Path]:
+    """Write the student edition of every notebook in ``source`` to ``out``, and with ``package`` the
+    library's student edition to ``out/package``; return the paths written."""
+    from rl_course import student_package
+
     notebooks = sorted(Path(source).glob("*.ipynb"))
     if not notebooks:
         raise ReleaseError(f"no notebooks in {source}; pass --source with the folder of the instructor notebooks")
@@ -112,6 +117,8 @@ def release(source: Path, out: Path) -> list[Path]:
     for name, edition in editions:  # all notebooks are checked before any is written
         nbformat.write(edition, out / name)
         written.append(out / name)
+    if package:
+        written.append(student_package.write_package(notebooks, out / "package"))
     return written
 
 

@@ -88,13 +88,11 @@ def train_q_learning(env: gym.Env, n_episodes: int, alpha: float, gamma: float,
 
 
 def train_sarsa(env: gym.Env, n_episodes: int, alpha: float, gamma: float,
-                epsilon_at: Callable[[int], float], seed: int,
-                update=sarsa_update) -> tuple[np.ndarray, np.ndarray]:
+                epsilon_at: Callable[[int], float], seed: int) -> tuple[np.ndarray, np.ndarray]:
     """SARSA for ``n_episodes``, same contract as :func:`train_q_learning`.
 
     The next action is chosen *before* the update, because the SARSA target
-    needs it; that action is then the one taken. ``update`` lets the notebook
-    pass the student's ``sarsa_update``.
+    needs it; that action is then the one taken.
     """
     rng = np.random.default_rng(seed)
     q_table = np.zeros((env.observation_space.n, env.action_space.n))
@@ -107,7 +105,7 @@ def train_sarsa(env: gym.Env, n_episodes: int, alpha: float, gamma: float,
         while not done:
             next_state, reward, terminated, truncated, _ = env.step(action)
             next_action = epsilon_greedy(q_table[next_state], epsilon, rng)
-            update(q_table, state, action, reward, next_state, next_action, terminated, alpha, gamma)
+            sarsa_update(q_table, state, action, reward, next_state, next_action, terminated, alpha, gamma)
             returns[episode] += reward
             state, action = next_state, next_action
             done = terminated or truncated

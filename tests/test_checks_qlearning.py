@@ -253,6 +253,65 @@ def test_train_q_learning_wants_a_pair():
     caught(check.train_q_learning, lambda *args: loop(*args)[0], "return the pair (q_table, returns)")
 
 
+def sarsa_loop(env, n_episodes, alpha, gamma, epsilon_at, seed, *, takes_next_action=True, on_policy=True,
+               cut_is_terminal=False, accumulate=True):
+    """The SARSA loop with switches for its classic mistakes."""
+    rng = np.random.default_rng(seed)
+    q_table = np.zeros((env.observation_space.n, env.action_space.n))
+    returns = np.zeros(n_episodes)
+    for episode in range(n_episodes):
+        state, _ = env.reset(seed=seed + episode)
+        epsilon = epsilon_at(episode)
+        action = tabular.epsilon_greedy(q_table[state], epsilon, rng)
+        done = False
+        while not done:
+            next_state, reward, terminated, truncated, _ = env.step(action)
+            next_action = tabular.epsilon_greedy(q_table[next_state], epsilon, rng)
+            end = terminated or truncated if cut_is_terminal else terminated
+            if on_policy:
+                tabular.sarsa_update(q_table, state, action, reward, next_state, next_action, end, alpha, gamma)
+            else:
+                tabular.q_learning_update(q_table, state, action, reward, next_state, end, alpha, gamma)
+            returns[episode] = returns[episode] + reward if accumulate else reward
+            state = next_state
+            action = next_action if takes_next_action else tabular.epsilon_greedy(q_table[state], epsilon, rng)
+            done = terminated or truncated
+    return q_table, returns
+
+
+def test_train_sarsa_accepts_the_solution(capsys):
+    check.train_sarsa(tabular.train_sarsa)
+    check.train_sarsa(sarsa_loop, seed=1)
+    assert capsys.readouterr().out.count("✔ train_sarsa") == 2
+
+
+@pytest.mark.parametrize("switch, phrase", [
+    (dict(takes_next_action=False), "the next step must take next_action"),
+    (dict(on_policy=False), "learns off-policy"),
+    (dict(cut_is_terminal=True), "treats the time limit as terminal"),
+    (dict(accumulate=False), "the returns of the 50 episodes"),
+])
+def test_train_sarsa_names_the_mistake(switch, phrase):
+    caught(check.train_sarsa, lambda *args: sarsa_loop(*args, **switch), phrase)
+
+
+def test_train_sarsa_that_draws_its_actions_elsewhere_is_told_the_order():
+    def late(env, n_episodes, alpha, gamma, epsilon_at, seed):  # draws the first action inside the loop
+        rng, q_table = np.random.default_rng(seed), np.zeros((env.observation_space.n, env.action_space.n))
+        for episode in range(n_episodes):
+            state, _ = env.reset(seed=seed + episode)
+            done, action = False, None
+            while not done:
+                action = tabular.epsilon_greedy(q_table[state], 0.3, rng) if action is None else action
+                rng.random()  # an extra draw per step
+                next_state, reward, terminated, truncated, _ = env.step(action)
+                next_action = tabular.epsilon_greedy(q_table[next_state], epsilon_at(episode), rng)
+                tabular.sarsa_update(q_table, state, action, reward, next_state, next_action, terminated, alpha, gamma)
+                state, action, done = next_state, next_action, terminated or truncated
+        return q_table, np.zeros(n_episodes)
+    caught(check.train_sarsa, late, "choose the first action right after the reset")
+
+
 def test_value_iteration_solves_frozenlake_4x4_exactly():
     """Bellman optimality holds at the fixed point, and the known start value of 4x4 slippery."""
     env = gym.make("FrozenLake-v1", map_name="4x4")

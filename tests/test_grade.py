@@ -222,6 +222,8 @@ MISTAKES_01 = [  # one per TODO; the first passes the visible check and only the
     ("            state = next_state\n", ""),
     ("bootstrap = 0.0 if terminated else gamma * q_table[next_state, next_action]",
      "bootstrap = 0.0 if terminated else gamma * q_table[next_state].max()"),
+    ("            state, action = next_state, next_action\n",
+     "            state = next_state\n            action = epsilon_greedy(q_table[state], epsilon, rng)\n"),
 ]
 
 
@@ -235,7 +237,7 @@ def graded_01(tmp_path_factory):
 
 
 def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
-    names = ["epsilon_greedy", "q_learning_update", "linear_epsilon", "train_q_learning", "sarsa_update"]
+    names = ["epsilon_greedy", "q_learning_update", "linear_epsilon", "train_q_learning", "sarsa_update", "train_sarsa"]
     points = {"train_q_learning": "2"}
     checks = [(name, part) for name in names for part in ("visible", "hidden")]
     hidden_only = ("epsilon_greedy: with epsilon=0 and all-negative q_values=[-6.0, -4.0, -5.0, -10.0, -8.0, -7.0, "
@@ -249,15 +251,21 @@ def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
              "current one (state = next_state)")
     off_policy = ("sarsa_update: the updated Q(s, a) on 12 test transitions: uses max over a' of Q(s', a'), which is "
                   "Q-learning's target; SARSA uses Q(s', next_action)")
-    mistakes = [None, hidden_only, terminal, terminal, unclamped, unclamped, stuck, stuck, off_policy, off_policy]
+    # its own sarsa_update bootstraps from the max (the mistake above), so its SARSA learns as Q-learning does
+    another_action = [("train_sarsa: the Q-table after 200 episodes on the corridor (epsilon 0.3, seed "
+                       f"{seed}; choose the first action right after the reset, each next action right after "
+                       "env.step, both with epsilon_greedy(q_table[s], epsilon, rng)): learns off-policy: SARSA "
+                       "updates with sarsa_update and the next action, not q_learning_update") for seed in (0, 1)]
+    mistakes = [None, hidden_only, terminal, terminal, unclamped, unclamped, stuck, stuck, off_policy, off_policy,
+                *another_action]
     expected = []
-    for student, messages in (("correct", [None] * 10), ("mistakes", mistakes)):
+    for student, messages in (("correct", [None] * 12), ("mistakes", mistakes)):
         for (name, part), message in zip(checks, messages):
             worth = points.get(name, "1")
             expected.append((student, "01_qlearning.ipynb", name, part, "yes" if message is None else "no",
                              worth if message is None else "0", worth, message or ""))
-        total = {"correct": "12", "mistakes": "1"}[student]
-        expected.append((student, "", "total", "", "", total, "12", ""))
+        total = {"correct": "14", "mistakes": "1"}[student]
+        expected.append((student, "", "total", "", "", total, "14", ""))
     assert report.rows(graded_01) == expected
 
 

@@ -12,7 +12,7 @@ from tests.conftest import ROOT, WORKBOOK, read
 
 
 def test_workbook_is_the_current_release(instructor_notebook, tmp_path):
-    release.release(ROOT / "notebooks", tmp_path)
+    release.release(ROOT / "notebooks", tmp_path, package=False)  # the package: test_student_package
     committed = WORKBOOK / instructor_notebook.name
     assert committed.exists(), f"{committed} is missing: run `python -m rl_course.release --out workbook`"
     assert read(committed) == read(tmp_path / instructor_notebook.name), (

@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import importlib
 import pickle
+from contextlib import contextmanager
 from pathlib import Path
 
 RECORDED_KEY = Path(__file__).with_name("recorded_key.pkl")
 _recorded: dict | None = None  # the student edition's recorded answers, loaded once
+_recording: dict | None = None  # inside ``recording()``: the answers given so far
 
 
 class MissingAnswer(LookupError):
@@ -37,7 +39,10 @@ def answer(check: str, **parameters):
         if not (error.name or "").startswith("rl_course.checks.key"):
             raise  # the key is there, but something it imports is missing: not the student edition
         return _recorded_answer(check, parameters)  # the student edition: no solutions, their recorded values
-    return getattr(key, function)(**parameters)
+    values = getattr(key, function)(**parameters)
+    if _recording is not None:
+        _recording[entry(check, parameters)] = values
+    return values
 
 
 def _recorded_answer(check: str, parameters: dict):
@@ -50,3 +55,14 @@ def _recorded_answer(check: str, parameters: dict):
         known = sorted(str(dict(p)) for name, p in _recorded if name == check)
         raise MissingAnswer(f"{check}: this edition's checks carry answers for {', '.join(known) or 'no inputs'}, "
                             f"not for {parameters}; call the check with the arguments the notebook gives it") from None
+
+
+@contextmanager
+def recording():
+    """Collect, in the dict it yields, every answer the checks inside the block ask for (the release's key)."""
+    global _recording
+    _recording = {}
+    try:
+        yield _recording
+    finally:
+        _recording = None

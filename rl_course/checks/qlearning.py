@@ -305,3 +305,42 @@ def train_q_learning(student, seed: int = 0) -> None:
                              "rng = np.random.default_rng(seed) and reset episode i with seed + i")
     passed(name, "converges to Q* on a corridor, bootstraps through time limits, repeatable")
 
+
+
+def sarsa_inputs() -> list[tuple[str, gym.Env, int, float, float]]:
+    """The environments a SARSA check trains on: ``(description, env, n_episodes, alpha, gamma)``, epsilon 0.3.
+
+    The corridor learns something; the endless reward is cut by its time limit at every episode.
+    """
+    return [("on the corridor", gym.wrappers.TimeLimit(Corridor(), max_episode_steps=30), 200, 0.5, 0.9),
+            ("with reward 1 per step and a 5-step time limit", gym.wrappers.TimeLimit(EndlessReward(),
+                                                                                       max_episode_steps=5), 50, 0.5, 0.5)]
+
+
+def train_sarsa(student, seed: int = 0) -> None:
+    """Check ``train_sarsa(env, n_episodes, alpha, gamma, epsilon_at, seed) -> (q_table, returns)``."""
+    name = "train_sarsa"
+    key = answer("qlearning.train_sarsa", seed=seed)
+    for (where, env, n_episodes, alpha, gamma), expected in zip(sarsa_inputs(), key):
+        called = []
+
+        def epsilon_at(episode):
+            called.append(episode)
+            return 0.3
+
+        result = run_student(student, env, n_episodes, alpha, gamma, epsilon_at, seed)
+        if not (isinstance(result, tuple) and len(result) == 2):
+            raise AssertionError(f"{name}: return the pair (q_table, returns), got {type(result).__name__}")
+        q_table, returns = (np.asarray(part) for part in result)
+        shape = (env.observation_space.n, env.action_space.n)
+        if q_table.shape != shape or returns.shape != (n_episodes,):
+            raise AssertionError(f"{name}: {where} return a {shape} Q-table and one return per episode "
+                                 f"({n_episodes},), got {q_table.shape} and {returns.shape}")
+        if sorted(set(called)) != list(range(n_episodes)):
+            raise AssertionError(f"{name}: call epsilon_at(episode) for every episode 0..n_episodes-1 and use it")
+        expect(q_table, expected["q_table"], atol=1e-9, mistakes=expected["mistakes"],
+               what=f"{name}: the Q-table after {n_episodes} episodes {where} (epsilon 0.3, seed {seed}; choose "
+                    "the first action right after the reset, each next action right after env.step, both with "
+                    "epsilon_greedy(q_table[s], epsilon, rng))")
+        expect(returns, expected["returns"], atol=1e-9, what=f"{name}: the returns of the {n_episodes} episodes {where}")
+    passed(name, "on-policy: the next action chosen before the update is the one taken; bootstraps through time limits")

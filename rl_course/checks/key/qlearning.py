@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from rl_course import tabular
-from rl_course.checks.qlearning import schedule_settings, update_inputs
+from rl_course.checks.qlearning import sarsa_inputs, schedule_settings, update_inputs
 
 
 def _moved_towards(target_of):
@@ -86,4 +86,43 @@ def linear_epsilon(seed: int) -> list[dict]:
                 "runs from end to start; epsilon starts high (explore) and falls":
                     end + np.minimum(episodes / (fraction * n_episodes), 1) * (start - end),
             }})
+    return answers
+
+
+def _sarsa_loop(env, n_episodes, alpha, gamma, seed, *, takes_next_action=True, update="sarsa", cut_is_terminal=False):
+    """The reference SARSA loop, or one of its classic mistakes; returns the Q-table (epsilon 0.3)."""
+    rng = np.random.default_rng(seed)
+    q_table = np.zeros((env.observation_space.n, env.action_space.n))
+    for episode in range(n_episodes):
+        state, _ = env.reset(seed=seed + episode)
+        action = tabular.epsilon_greedy(q_table[state], 0.3, rng)
+        done = False
+        while not done:
+            next_state, reward, terminated, truncated, _ = env.step(action)
+            next_action = tabular.epsilon_greedy(q_table[next_state], 0.3, rng)
+            ended = terminated or truncated if cut_is_terminal else terminated
+            if update == "sarsa":
+                tabular.sarsa_update(q_table, state, action, reward, next_state, next_action, ended, alpha, gamma)
+            else:
+                tabular.q_learning_update(q_table, state, action, reward, next_state, ended, alpha, gamma)
+            state = next_state
+            action = next_action if takes_next_action else tabular.epsilon_greedy(q_table[state], 0.3, rng)
+            done = terminated or truncated
+    return q_table
+
+
+def train_sarsa(seed: int) -> list[dict]:
+    """Per environment of the check: the reference's Q-table and returns, and each mistake's Q-table."""
+    answers = []
+    for _, env, n_episodes, alpha, gamma in sarsa_inputs():
+        q_table, returns = tabular.train_sarsa(env, n_episodes, alpha, gamma, lambda episode: 0.3, seed)
+        loop = lambda **mistake: _sarsa_loop(env, n_episodes, alpha, gamma, seed, **mistake)
+        answers.append({"q_table": q_table, "returns": returns, "mistakes": {
+            "takes another action than the one it bootstrapped from: the next step must take next_action":
+                loop(takes_next_action=False),
+            "learns off-policy: SARSA updates with sarsa_update and the next action, not q_learning_update":
+                loop(update="q_learning"),
+            "treats the time limit as terminal; pass `terminated` (not `terminated or truncated`) to the update":
+                loop(cut_is_terminal=True),
+        }})
     return answers

@@ -1,0 +1,141 @@
+"""The student edition of the library: ``rl_course`` without a solution, beside the workbook.
+
+    python -m rl_course.release --out workbook      # writes workbook/package too
+    pip wheel --no-deps -w dist workbook/package    # the wheel students install
+
+Every function or class that a notebook's TODO cell defines (``td_target``,
+``NatureCNN``, ...) is replaced, in the library module that defines it, by
+``lesson(notebook, name)``: a stand-in that runs the student's own definition
+(``rl_course.lessons``). The instructor's tools stay out: the grader, the
+benchmarks, the release and the checks' answer key. The checks answer instead
+from the values recorded here, by running every visible check call of the
+notebooks on the library's reference solutions (``rl_course.checks._key``).
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import importlib
+import io
+import pickle
+import re
+import shutil
+from pathlib import Path
+
+import nbformat
+
+import rl_course
+from rl_course import release
+from rl_course.checks import _key
+
+LIBRARY = Path(rl_course.__file__).resolve().parent
+LEFT_OUT = ["grade", "bench", "checks/key", "release.py", "student_package.py"]  # the instructor's tools
+README = """# rl-course, student edition
+
+The helper library of the course's workbook. It holds no solution: where a later
+notebook builds on an earlier TODO, it runs your own definition from your copy of
+that notebook in the workbook folder (see `rl_course/lessons.py`).
+"""
+
+
+def lesson_names(notebooks: list[Path]) -> dict[str, str]:
+    """``{name: notebook stem}`` for every function and class that a TODO cell defines."""
+    lessons = {}
+    for path in notebooks:
+        for cell in nbformat.read(path, as_version=4).cells:
+            if release.is_todo_cell(cell):
+                for node in ast.parse(cell.source).body:
+                    if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+                        lessons[node.name] = path.stem
+    return lessons
+
+
+def without_solutions(source: str, lessons: dict[str, str]) -> str:
+    """A module's source with each top-level definition of a lesson replaced by its stand-in."""
+    tree = ast.parse(source)
+    found = [node for node in tree.body if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name in lessons]
+    if not found:
+        return source
+    lines = source.splitlines()
+    for node in reversed(found):  # from the end, so that earlier line numbers stay valid
+        first = min([node.lineno] + [decorator.lineno for decorator in node.decorator_list]) - 1
+        lines[first:node.end_lineno] = [f'{node.name} = lesson("{lessons[node.name]}", "{node.name}")']
+    # the stand-ins' import goes after the docstring and the __future__ import, before every definition
+    header = [node for node in tree.body[:2] if isinstance(node, ast.Expr) or
+              (isinstance(node, ast.ImportFrom) and node.module == "__future__")]
+    after = header[-1].end_lineno if header else 0
+    lines.insert(after, "from rl_course.lessons import lesson")
+    return "\n".join(lines) + "\n"
+
+
+def _left_out(relative: Path) -> bool:
+    text = relative.as_posix()
+    return any(text == item or text.startswith(item + "/") for item in LEFT_OUT) or "__pycache__" in text
+
+
+def write_package(notebooks: list[Path], out: Path) -> Path:
+    """Write the student edition's installable source tree to ``out``; return its package folder."""
+    lessons = lesson_names(notebooks)
+    if out.exists():
+        shutil.rmtree(out)
+    package = out / "rl_course"
+    for path in sorted(LIBRARY.rglob("*")):
+        relative = path.relative_to(LIBRARY)
+        if path.is_dir() or _left_out(relative):
+            continue
+        target = package / relative
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if path.suffix == ".py" and relative.parts[0] != "checks":  # the checks define functions named as lessons
+            target.write_text(without_solutions(path.read_text(encoding="utf-8"), lessons), encoding="utf-8")
+        else:
+            shutil.copyfile(path, target)
+    (package / "checks" / _key.RECORDED_KEY.name).write_bytes(pickle.dumps(recorded_answers(notebooks)))
+    pyproject = (LIBRARY.parent / "pyproject.toml").read_text(encoding="utf-8")
+    pyproject = re.sub(r"\n\[tool\.pytest\.ini_options\].*", "\n", pyproject, flags=re.S)  # the course's tests stay
+    (out / "pyproject.toml").write_text(pyproject.replace('"rl_course.pretrained" = ', '"rl_course.checks" = '
+                                                          '["recorded_key.pkl"]\n"rl_course.pretrained" = '))
+    (out / "README.md").write_text(README)
+    return package
+
+
+def visible_check_calls(notebook) -> list[tuple[str, list[str], dict]]:
+    """``(check, argument names, keyword arguments)`` of every ``check.NAME(...)`` call the student edition shows."""
+    calls = []
+    for index, cell in enumerate(notebook.cells):
+        if cell.cell_type != "code" or "check." not in cell.source:
+            continue
+        shown = release.student_source(cell.source, f"cell {index}")
+        for node in ast.walk(ast.parse(shown)):
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                    and isinstance(node.func.value, ast.Name) and node.func.value.id == "check"):
+                names = [arg.id for arg in node.args if isinstance(arg, ast.Name)]
+                calls.append((node.func.attr, names, {k.arg: ast.literal_eval(k.value) for k in node.keywords}))
+    return calls
+
+
+def reference(name: str):
+    """The library's definition of lesson ``name`` (the instructor edition's), or None if it has none."""
+    for path in sorted(LIBRARY.rglob("*.py")):
+        relative = path.relative_to(LIBRARY)
+        if _left_out(relative) or relative.parts[0] == "checks":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        if any(isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name == name for node in tree.body):
+            module = ".".join(("rl_course", *relative.with_suffix("").parts)).removesuffix(".__init__")
+            return getattr(importlib.import_module(module), name)
+    return None
+
+
+def recorded_answers(notebooks: list[Path]) -> dict:
+    """Run every visible check call on the reference solutions; return the answers the checks asked for."""
+    import rl_course.checks as checks
+    with _key.recording() as answers:
+        for path in notebooks:
+            for check, names, keywords in visible_check_calls(nbformat.read(path, as_version=4)):
+                solutions = [reference(name) for name in names]
+                if None in solutions:  # called on a notebook object, not on a lesson: it needs no answer
+                    continue
+                with contextlib.redirect_stdout(io.StringIO()):
+                    getattr(checks, check)(*solutions, **keywords)
+    return answers

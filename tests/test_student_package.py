@@ -1,0 +1,114 @@
+"""The library's student edition: no solution in it, checks that answer from recorded values, and
+later lessons that run the student's own earlier solutions."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import nbformat
+import pytest
+
+from rl_course import release, student_package
+from tests.conftest import NOTEBOOKS, WORKBOOK, read
+from tests.test_workbook import restore
+
+
+@pytest.fixture(scope="module")
+def package(tmp_path_factory):
+    return student_package.write_package(NOTEBOOKS, tmp_path_factory.mktemp("student") / "package")
+
+
+@pytest.fixture(scope="module")
+def solved_workbook(tmp_path_factory):
+    """A workbook folder whose notebooks have every TODO solved (the instructor's solutions put back)."""
+    folder = tmp_path_factory.mktemp("solved")
+    for path in NOTEBOOKS:
+        nbformat.write(restore(read(WORKBOOK / path.name), read(path)), folder / path.name)
+    return folder
+
+
+def run_in_student_edition(package, workbook, code: str) -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh Python that imports the student edition, in the workbook folder."""
+    environment = {**os.environ, "PYTHONPATH": str(package.parent), "RL_COURSE_BUDGET": "quick"}
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=workbook, env=environment,
+                          capture_output=True, text=True, timeout=600, check=False)
+
+
+def test_the_instructors_tools_are_left_out(package):
+    for left_out in ("grade", "bench", "checks/key", "release.py", "student_package.py"):
+        assert not (package / left_out).exists(), left_out
+    assert (package / "checks" / "recorded_key.pkl").exists() and (package / "lessons.py").exists()
+
+
+def solution_regions(notebook):
+    """The code lines of each solution region (comments and blank lines left out)."""
+    for cell in notebook.cells:
+        lines = cell.source.splitlines()
+        for first, last in release.regions(cell.source, "SOLUTION", "notebook") if cell.cell_type == "code" else []:
+            yield [line.strip() for line in lines[first + 1:last] if line.strip() and not line.strip().startswith("#")]
+
+
+def test_no_file_of_the_package_holds_a_solution(package):
+    """No module repeats most of a TODO's solution (a loop's ``for episode in range(n)`` alone is no leak)."""
+    files = {path: {line.strip() for line in path.read_text(encoding="utf-8").splitlines()}
+             for path in package.rglob("*.py")}
+    leaks = []
+    for path in NOTEBOOKS:
+        notebook = read(path)
+        given = {line.strip() for index, cell in enumerate(notebook.cells) if cell.cell_type == "code"
+                 for line in release.student_source(cell.source, f"cell {index}").splitlines()}
+        for region in solution_regions(notebook):
+            solution = set(region) - given
+            for file, lines in files.items():
+                if len(solution) >= 2 and len(solution & lines) > len(solution) / 2:
+                    leaks.append(f"{file.relative_to(package)} holds {len(solution & lines)} of the "
+                                 f"{len(solution)} lines of a solution in {path.name}: {sorted(solution & lines)[:4]}")
+    assert not leaks, "\n".join(leaks)
+
+
+def test_every_visible_check_passes_the_solutions_on_recorded_answers_alone(package, solved_workbook):
+    calls = [(path.stem, check, names, keywords) for path in NOTEBOOKS
+             for check, names, keywords in student_package.visible_check_calls(read(path))
+             if all(student_package.reference(name) is not None for name in names)]
+    done = run_in_student_edition(package, solved_workbook, f"""
+        import importlib, json
+        import rl_course
+        from rl_course import check, lessons
+        assert rl_course.__file__.startswith({str(package)!r}), rl_course.__file__
+        try:
+            importlib.import_module("rl_course.checks.key")
+        except ModuleNotFoundError:
+            pass
+        else:
+            raise AssertionError("the student edition has the answer key")
+        for notebook, name, names, keywords in json.loads({json.dumps(calls)!r}):
+            getattr(check, name)(*[lessons.your_definition(notebook, n) for n in names], **keywords)
+        """)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.count("✔") == len(calls) > 20
+
+
+def test_later_lessons_run_the_students_own_earlier_solutions(package, solved_workbook, tmp_path):
+    code = """
+        import gymnasium as gym
+        import torch
+        from rl_course import dqn, tabular
+        h = {"hidden": [16], "lr": 1e-3, "batch_size": 8, "buffer_size": 500, "gamma": 0.99,
+             "target_update_every": 50, "epsilon_start": 1.0, "epsilon_end": 0.1, "decay_fraction": 0.5,
+             "double": True, "max_grad_norm": 10.0}
+        agent = dqn.build_dqn_agent(gym.make("CartPole-v1"), h, total_steps=300, seed=0)
+        agent.train(300, warmup_steps=100, progress=False)
+        print("losses", len(agent.metrics.history["loss"]), "epsilon", tabular.linear_epsilon(5, 10, 1.0, 0.0, 1.0))
+        """
+    done = run_in_student_edition(package, solved_workbook, code)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["losses", "2", "epsilon", "0.5"]
+    for path in NOTEBOOKS[:2]:  # the workbook as released: the TODOs still raise
+        nbformat.write(read(WORKBOOK / path.name), tmp_path / path.name)
+    unsolved = run_in_student_edition(package, tmp_path, code)
+    assert unsolved.returncode != 0 and "NotImplementedError" in unsolved.stderr
+    (tmp_path / "elsewhere").mkdir()  # a folder without the workbook's notebooks
+    elsewhere = run_in_student_edition(package, tmp_path / "elsewhere", code)
+    assert "which is not in" in elsewhere.stderr and "open the notebooks from the workbook folder" in elsewhere.stderr
