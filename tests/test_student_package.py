@@ -112,3 +112,22 @@ def test_later_lessons_run_the_students_own_earlier_solutions(package, solved_wo
     (tmp_path / "elsewhere").mkdir()  # a folder without the workbook's notebooks
     elsewhere = run_in_student_edition(package, tmp_path / "elsewhere", code)
     assert "which is not in" in elsewhere.stderr and "open the notebooks from the workbook folder" in elsewhere.stderr
+
+
+@pytest.mark.parametrize("stem", ["03_dqn_pong", "06_td3_bipedal"])
+def test_a_solved_notebook_that_builds_on_earlier_ones_runs_on_the_student_edition(stem, package, solved_workbook,
+                                                                                     monkeypatch):
+    """Notebook 03 trains the library's DQN on the student's notebook-02 functions, 06 walks with their
+    notebook-05 TD3Agent; both run their checks on recorded answers (the others: the test above)."""
+    from nbclient import NotebookClient
+
+    monkeypatch.setenv("PYTHONPATH", str(package.parent))  # the kernel imports the student edition
+    monkeypatch.setenv("RL_COURSE_BUDGET", "quick")
+    monkeypatch.setenv("RL_COURSE_RUNS", str(solved_workbook / "runs"))
+    notebook = read(solved_workbook / f"{stem}.ipynb")
+    notebook.cells.insert(0, nbformat.v4.new_code_cell("import rl_course\nprint(rl_course.__file__)"))
+    NotebookClient(notebook, timeout=600, kernel_name="python3",
+                   resources={"metadata": {"path": str(solved_workbook)}}).execute()
+    printed = "".join(output.get("text", "") for cell in notebook.cells if cell.cell_type == "code"
+                      for output in cell.outputs)
+    assert printed.startswith(str(package)) and printed.count("✔") >= 3
