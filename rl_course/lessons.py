@@ -78,7 +78,7 @@ def _definitions(path: Path, modified: int) -> dict:
         for node in filter(_is_definition, tree.body):
             try:
                 exec(compile(ast.Module([node], type_ignores=[]), f"{path.name}, cell {index}", "exec"), namespace)
-            except Exception as error:  # noqa: BLE001 - kept, and reported if a lesson asks for this name
+            except Exception as error:  # kept, and reported if a lesson asks for this name
                 failed = LessonNotFoundError(f"{getattr(node, 'name', 'a statement')} in {path.name} (cell {index}) "
                                              f"cannot run outside the notebook: {type(error).__name__}: {error}")
                 definitions[getattr(node, "name", None)] = failed
