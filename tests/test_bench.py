@@ -28,6 +28,7 @@ def test_runs_benchmark_times_each_long_run():
     figures = json.loads(done.stdout.strip().splitlines()[-1])
     assert [row["entry"] for row in figures["runs"]] == ["pong-dqn", "bipedal-td3", "carracing-td3"]
     assert all(row["update_ms"] > 0 and row["estimated_run_hours"] > 0 for row in figures["runs"])
+    assert [row["threads"] for row in figures["runs"]] == [2, 1, 1]  # each entry's own torch_threads
 
 
 def test_runs_benchmark_refuses_zero_threads():

@@ -1,13 +1,14 @@
 """What the long runs cost on this machine: environment steps and learning steps per second.
 
-    python -m rl_course.bench runs [--threads 1] [--updates 20]
+    python -m rl_course.bench runs [--threads N] [--updates 20]
 
 For each long registry entry (``pong-dqn``, ``bipedal-td3``, ``carracing-td3``)
 this builds the entry's agent, fills its replay memory with random steps,
 then times agent steps (the network's action, without exploration, plus the
 environment with the entry's preprocessing) and learning steps (``agent.update()`` at the
-entry's batch size). The last column estimates the run's cost from both.
-Run it on an otherwise idle machine: the figures are wall-clock.
+entry's batch size), on the entry's torch threads (``torch_threads``, default 1)
+unless ``--threads`` sets them for all. The last column estimates the run's cost
+from both. Run it on an otherwise idle machine: the figures are wall-clock.
 """
 
 from __future__ import annotations
@@ -24,8 +25,10 @@ BUILDERS = {"dqn": dqn.build_dqn_agent, "td3": lambda env, h, steps, seed: td3.b
 ENTRIES = ("pong-dqn", "bipedal-td3", "carracing-td3")
 
 
-def measure(name: str, updates: int, agent_steps: int = 200) -> dict:
+def measure(name: str, updates: int, threads: int | None = None, agent_steps: int = 200) -> dict:
     entry = pretrained.entry_of(name)
+    threads = threads or entry.get("torch_threads", 1)
+    torch.set_num_threads(threads)
     h = dict(entry["hyperparameters"], buffer_size=2_000)
     env = pretrained.make_env(entry, **entry.get("train_env_kwargs", {}))
     agent = BUILDERS[entry["algorithm"]](env, h, entry["steps"], 0)
@@ -45,26 +48,27 @@ def measure(name: str, updates: int, agent_steps: int = 200) -> dict:
         agent.update()
     update_seconds = (time.perf_counter() - started) / updates
     run_hours = entry["steps"] * (step_seconds + update_seconds / h["update_every"]) / 3600
-    return {"entry": name, "agent_step_ms": round(1000 * step_seconds, 2), "update_ms": round(1000 * update_seconds, 1),
-            "steps": entry["steps"], "estimated_run_hours": round(run_hours, 1)}
+    return {"entry": name, "threads": threads, "agent_step_ms": round(1000 * step_seconds, 2),
+            "update_ms": round(1000 * update_seconds, 1), "steps": entry["steps"],
+            "estimated_run_hours": round(run_hours, 1)}
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m rl_course.bench runs", description=__doc__.splitlines()[0])
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (default %(default)s)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch threads for every entry (default: each entry's own, torch_threads)")
     parser.add_argument("--updates", type=int, default=20, help="learning steps timed per entry")
     args = parser.parse_args(argv)
-    if args.threads < 1 or args.updates < 1:
+    if (args.threads is not None and args.threads < 1) or args.updates < 1:
         parser.error("--threads and --updates must be at least 1")
-    torch.set_num_threads(args.threads)
-    print(f"{'entry':<16}{'agent step':>12}{'update':>12}{'steps':>10}{'estimated run':>16}  ({args.threads} thread(s))")
+    print(f"{'entry':<16}{'threads':>8}{'agent step':>12}{'update':>12}{'steps':>10}{'estimated run':>16}")
     rows = []
     for name in ENTRIES:
-        row = measure(name, args.updates)
-        print(f"{name:<16}{row['agent_step_ms']:>9.2f} ms{row['update_ms']:>9.1f} ms{row['steps']:>10,}"
-              f"{row['estimated_run_hours']:>14.1f} h", flush=True)
+        row = measure(name, args.updates, args.threads)
+        print(f"{name:<16}{row['threads']:>8}{row['agent_step_ms']:>9.2f} ms{row['update_ms']:>9.1f} ms"
+              f"{row['steps']:>10,}{row['estimated_run_hours']:>14.1f} h", flush=True)
         rows.append(row)
-    print(json.dumps({"threads": args.threads, "runs": rows}))
+    print(json.dumps({"runs": rows}))
 
 
 if __name__ == "__main__":
