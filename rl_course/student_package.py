@@ -92,7 +92,8 @@ def write_package(notebooks: list[Path], out: Path) -> Path:
             shutil.copyfile(path, target)
     (package / "checks" / _key.RECORDED_KEY.name).write_bytes(pickle.dumps(recorded_answers(notebooks)))
     pyproject = (LIBRARY.parent / "pyproject.toml").read_text(encoding="utf-8")
-    pyproject = re.sub(r"\n\[tool\.pytest\.ini_options\].*", "\n", pyproject, flags=re.S)  # the course's tests stay
+    # the course's tests stay behind: drop their table (up to the next table, or the end)
+    pyproject = re.sub(r"\n\[tool\.pytest\.ini_options\]\n(?:(?!\n\[).)*", "", pyproject, flags=re.S)
     (out / "pyproject.toml").write_text(pyproject.replace('"rl_course.pretrained" = ', '"rl_course.checks" = '
                                                           '["recorded_key.pkl"]\n"rl_course.pretrained" = '))
     (out / "README.md").write_text(README)

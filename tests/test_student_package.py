@@ -131,3 +131,16 @@ def test_a_solved_notebook_that_builds_on_earlier_ones_runs_on_the_student_editi
     printed = "".join(output.get("text", "") for cell in notebook.cells if cell.cell_type == "code"
                       for output in cell.outputs)
     assert printed.startswith(str(package)) and printed.count("✔") >= 3
+
+
+def test_the_wheel_students_install_carries_the_recorded_answers_and_no_instructor_tool(package, tmp_path):
+    import zipfile
+
+    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                            "-w", str(tmp_path), str(package.parent)], capture_output=True, text=True, timeout=300)
+    assert built.returncode == 0, built.stderr
+    (wheel,) = tmp_path.glob("rl_course-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "rl_course/checks/recorded_key.pkl" in names and "rl_course/lessons.py" in names
+    assert not [name for name in names if name.startswith(("rl_course/grade/", "rl_course/bench/",
+                                                             "rl_course/checks/key/", "rl_course/release.py"))]
