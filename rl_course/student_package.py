@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import functools
 import importlib
 import io
 import pickle
@@ -117,15 +118,23 @@ def visible_check_calls(notebook) -> list[tuple[str, list[str], dict]]:
 
 def reference(name: str):
     """The library's definition of lesson ``name`` (the instructor edition's), or None if it has none."""
+    module = _defining_modules().get(name)
+    return None if module is None else getattr(importlib.import_module(module), name)
+
+
+@functools.cache
+def _defining_modules() -> dict[str, str]:
+    """``{name: module}`` of every top-level function and class of the library (the checks and tools apart)."""
+    modules = {}
     for path in sorted(LIBRARY.rglob("*.py")):
         relative = path.relative_to(LIBRARY)
         if _left_out(relative) or relative.parts[0] == "checks":
             continue
-        tree = ast.parse(path.read_text(encoding="utf-8"))
-        if any(isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name == name for node in tree.body):
-            module = ".".join(("rl_course", *relative.with_suffix("").parts)).removesuffix(".__init__")
-            return getattr(importlib.import_module(module), name)
-    return None
+        module = ".".join(("rl_course", *relative.with_suffix("").parts)).removesuffix(".__init__")
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+                modules.setdefault(node.name, module)
+    return modules
 
 
 def recorded_answers(notebooks: list[Path]) -> dict:
