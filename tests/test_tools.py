@@ -165,17 +165,21 @@ def test_evaluate_command_prints_a_table_and_a_json_last_line():
     assert result["mean"] == round(direct.mean, 4)
 
 
-def test_evaluate_command_uses_one_torch_thread_as_training_and_the_notebooks_do(capsys):
+def test_evaluate_command_uses_the_entry_s_torch_threads_as_its_training_did(capsys, monkeypatch):
     # the thread count changes the rounding of the networks' sums, which can decide whether a walker falls
     from rl_course.pretrained.__main__ import main
     before = torch.get_num_threads()
-    torch.set_num_threads(2)
+    entries = pretrained.registry()
+    entries["pendulum-ddpg"]["torch_threads"] = 2  # as pong-dqn's: a run trained on two threads
+    monkeypatch.setattr(pretrained, "registry", lambda: entries)
     try:
-        main(["evaluate", "cartpole-dqn", "--episodes", "1"])
-        assert torch.get_num_threads() == 1
+        for name, threads in (("cartpole-dqn", 1), ("pendulum-ddpg", 2)):
+            torch.set_num_threads(3)
+            main(["evaluate", name, "--episodes", "1"])
+            assert torch.get_num_threads() == threads, name
+            assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
     finally:
         torch.set_num_threads(before)
-    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
 
 
 def test_unknown_entry_is_a_clear_error():

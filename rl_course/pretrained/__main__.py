@@ -24,9 +24,9 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--checkpoint-dir", default="runs/pretrained",
                        help="where long runs checkpoint, and resume from (default %(default)s)")
     args = parser.parse_args(argv)
-    # one torch thread for training and evaluating, as the notebooks use: faster for the small networks, and
-    # the same rounding of the networks' sums every time (a walker can fall or not on such a difference),
-    # so the same weights and the same tables
+    # an entry's own torch threads (default one, as the notebooks use: faster for the small networks), for
+    # training and evaluating: the same rounding of the networks' sums every time (a walker can fall or not,
+    # a paddle miss the ball or not, on such a difference), so the same weights and the same tables
     torch.set_num_threads(1)
     try:
         if args.command == "list":
@@ -35,6 +35,7 @@ def main(argv: list[str] | None = None) -> None:
         elif args.command == "evaluate":
             if args.episodes < 1:
                 parser.error("--episodes must be at least 1")
+            torch.set_num_threads(pretrained.entry_of(args.name).get("torch_threads", 1))
             result = pretrained.evaluate_pretrained(args.name, args.episodes, args.seed)
             print(result.table())
             print(json.dumps({"name": args.name, **result.summary()}))
