@@ -24,10 +24,6 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("--checkpoint-dir", default="runs/pretrained",
                        help="where long runs checkpoint, and resume from (default %(default)s)")
     args = parser.parse_args(argv)
-    # an entry's own torch threads (default one, as the notebooks use: faster for the small networks), for
-    # training and evaluating: the same rounding of the networks' sums every time (a walker can fall or not,
-    # a paddle miss the ball or not, on such a difference), so the same weights and the same tables
-    torch.set_num_threads(1)
     try:
         if args.command == "list":
             for name, entry in pretrained.registry().items():
@@ -35,6 +31,9 @@ def main(argv: list[str] | None = None) -> None:
         elif args.command == "evaluate":
             if args.episodes < 1:
                 parser.error("--episodes must be at least 1")
+            # the entry's torch threads (default one, as the notebooks use), as its training evaluated with: the
+            # same rounding of the networks' sums (a walker can fall or not, a paddle miss or not, on such a
+            # difference), so the table its notebook prints; `train` sets them itself
             torch.set_num_threads(pretrained.entry_of(args.name).get("torch_threads", 1))
             result = pretrained.evaluate_pretrained(args.name, args.episodes, args.seed)
             print(result.table())
