@@ -365,6 +365,14 @@ class TD3BaseAgent(Agent):
     def random_generators(self):
         return {**super().random_generators(), "noise": self.noise.rng}
 
+    def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, **kwargs) -> MetricsLog:
+        if update_every != 1 and self.update_freq != 1:
+            raise ValueError(f"the policy delay counts environment steps (the actor steps when total_time_step % "
+                             f"update_freq == 0): with update_every={update_every}, update_freq={self.update_freq} "
+                             f"would no longer mean one actor step per {self.update_freq} critic steps; "
+                             f"train with update_every=1")
+        return super().train(total_steps, warmup_steps, update_every, **kwargs)
+
     def update_target_network(self) -> None:
         if self.total_time_step % self.update_freq == 0:
             soft_update(self.target_actor_net, self.actor_net, self.tau)

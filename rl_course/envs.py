@@ -60,15 +60,18 @@ def make_atari(env_id: str = "ALE/Pong-v5", stack_size: int | None = None, **mak
 
 
 class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """CarRacing's 96x96 RGB frames -> 84x84 grayscale uint8, without the dashboard; optional action repeat.
+    """CarRacing's 96x96 RGB frames -> 64x64 grayscale uint8, without the dashboard; optional action repeat.
 
     The bottom 12 rows are the dashboard (speed, ABS, steering, gyroscope):
-    they are cropped, so the network sees the track only. With
+    they are cropped, so the network sees the track only. 64x64 (not Atari's
+    84x84) because the track is wide and the car is the only small object:
+    the convolutions cost about half as much and still see both. With
     ``action_repeat`` > 1 each action is applied that many times and the
     rewards are summed, which shortens the credit-assignment horizon.
     """
 
     DASHBOARD_ROWS = 12
+    FRAME_SIZE = 64
 
     def __init__(self, env: gym.Env, action_repeat: int = 1):
         gym.utils.RecordConstructorArgs.__init__(self, action_repeat=action_repeat)
@@ -79,11 +82,11 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if action_repeat < 1:
             raise ValueError(f"action_repeat must be at least 1, got {action_repeat}")
         self.action_repeat = action_repeat
-        self.observation_space = gym.spaces.Box(0, 255, (84, 84), dtype=np.uint8)
+        self.observation_space = gym.spaces.Box(0, 255, (self.FRAME_SIZE,) * 2, dtype=np.uint8)
 
     def frame(self, rgb: np.ndarray) -> np.ndarray:
         gray = cv2.cvtColor(rgb[: -self.DASHBOARD_ROWS], cv2.COLOR_RGB2GRAY)
-        return cv2.resize(gray, (84, 84), interpolation=cv2.INTER_AREA)
+        return cv2.resize(gray, (self.FRAME_SIZE,) * 2, interpolation=cv2.INTER_AREA)
 
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
@@ -123,8 +126,8 @@ class GrassPenalty(gym.Wrapper):
 
 def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: dict | None = None,
                    **make_kwargs) -> gym.Env:
-    """CarRacing-v3 as the TD3 lab's agent sees it: 84x84 grayscale frames without the dashboard, each
-    action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 84, 84)`` uint8.
+    """CarRacing-v3 as the TD3 lab's agent sees it: 64x64 grayscale frames without the dashboard, each
+    action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 64, 64)`` uint8.
 
     ``grass_penalty``: the keyword arguments of ``GrassPenalty`` to train on the custom reward
     (per frame, under the action repeat); ``None`` keeps the task's own reward, for evaluation.

@@ -1,6 +1,7 @@
 """Networks: MLP, the Nature DQN CNN, and actors and critics for vectors and pixels.
 
-Frames enter as uint8 ``(batch, k, 84, 84)`` and are scaled to [0, 1] inside
+Frames enter as uint8 ``(batch, k, 84, 84)`` (Atari) or ``(batch, k, 64, 64)``
+(CarRacing) and are scaled to [0, 1] inside
 the network, so replay buffers keep them as uint8 (4x less memory than float32).
 Every ``forward`` checks its input shape and says what it expected.
 """
@@ -136,14 +137,24 @@ class Critic(nn.Module):
         return critic_value(self.body, self.encode(observations), actions.float())
 
 
+PIXEL_FEATURES = 32 * 6 * 6
+
+
 def pixel_encoder(stack_size: int) -> nn.Sequential:
-    """The Nature CNN's convolutions: ``(batch, k, 84, 84)`` in [0, 1] -> ``(batch, 3136)``."""
-    cnn = NatureCNN(1, stack_size)
-    return nn.Sequential(cnn.conv1, nn.ReLU(), cnn.conv2, nn.ReLU(), cnn.conv3, nn.ReLU(), nn.Flatten())
+    """The first DQN's convolutions (Mnih et al. 2013): ``(batch, k, 64, 64)`` in [0, 1] ->
+    conv 16 8x8 stride 4 -> conv 32 4x4 stride 2 -> flatten ``(batch, 32*6*6 = 1152)``, ReLU between.
+
+    Smaller than the Nature CNN because TD3 runs one encoder in each of five
+    networks (actor, two critics, their targets) at every learning step: on a
+    CPU a TD3 learning step with it costs about a third of one with the Nature
+    CNN on 84x84 frames (and 512 units after it).
+    """
+    return nn.Sequential(nn.Conv2d(stack_size, 16, kernel_size=8, stride=4), nn.ReLU(),
+                         nn.Conv2d(16, 32, kernel_size=4, stride=2), nn.ReLU(), nn.Flatten())
 
 
 class PixelInput:
-    """For the pixel actor and critic: frames go through the Nature CNN's convolutions before the MLP."""
+    """For the pixel actor and critic: frames go through ``pixel_encoder`` before the MLP."""
 
     def encode(self, frames: torch.Tensor) -> torch.Tensor:
         check_input(frames, self.input_shape, type(self).__name__)
@@ -151,18 +162,18 @@ class PixelInput:
 
 
 class PixelActor(PixelInput, Actor):
-    """``Actor`` on frames: ``(batch, k, 84, 84)`` uint8 -> actions ``(batch, action_dim)``."""
+    """``Actor`` on frames: ``(batch, k, 64, 64)`` uint8 -> actions ``(batch, action_dim)``."""
 
-    def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(512,)):
-        super().__init__(3136, action_low, action_high, hidden)
-        self.input_shape = (stack_size, 84, 84)
+    def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(256,)):
+        super().__init__(PIXEL_FEATURES, action_low, action_high, hidden)
+        self.input_shape = (stack_size, 64, 64)
         self.encoder = pixel_encoder(stack_size)
 
 
 class PixelCritic(PixelInput, Critic):
-    """``Critic`` on frames: ``(batch, k, 84, 84)`` uint8 and ``(batch, action_dim)`` -> ``(batch,)``."""
+    """``Critic`` on frames: ``(batch, k, 64, 64)`` uint8 and ``(batch, action_dim)`` -> ``(batch,)``."""
 
-    def __init__(self, action_dim: int, stack_size: int = 4, hidden=(512,)):
-        super().__init__(3136, action_dim, hidden)
-        self.input_shape = (stack_size, 84, 84)
+    def __init__(self, action_dim: int, stack_size: int = 4, hidden=(256,)):
+        super().__init__(PIXEL_FEATURES, action_dim, hidden)
+        self.input_shape = (stack_size, 64, 64)
         self.encoder = pixel_encoder(stack_size)

@@ -127,7 +127,7 @@ def build_td3_agent(env, hyperparameters: dict, seed: int, device="cpu", metrics
     """A ``TD3Agent`` configured by a registry entry's hyperparameters.
 
     Vector observations get MLP networks of ``hidden`` sizes; frame stacks
-    ``(k, 84, 84)`` get the pixel networks and the frame replay buffer.
+    ``(k, 64, 64)`` get the pixel networks and the frame replay buffer.
     ``hyperparameters``: hidden, lr_actor, lr_critic, batch_size, buffer_size, gamma, tau,
     noise_sigma, target_noise, noise_clip, update_freq.
     """

@@ -159,6 +159,16 @@ def test_td3_targets_follow_only_every_update_freq_steps():
     assert not any(p.requires_grad for p in agent.target_actor_net.parameters())
 
 
+def test_td3_refuses_to_learn_less_often_than_every_step_while_its_policy_delay_counts_steps():
+    agent = make_td3()
+    with pytest.raises(ValueError, match="with update_every=2, update_freq=2 would no longer mean"):
+        agent.train(10, update_every=2, progress=False)
+    assert agent.total_time_step == 0
+    agent.update_freq = 1  # no delay: learning every other step is then well defined
+    agent.train(4, warmup_steps=2, update_every=2, progress=False)
+    assert agent.total_time_step == 4
+
+
 def test_soft_and_hard_updates():
     source, target = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)
     expected = 0.1 * source.weight + 0.9 * target.weight

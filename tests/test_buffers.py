@@ -92,7 +92,7 @@ def carracing(stack):
 def test_frame_buffer_rebuilds_gymnasiums_stacks_across_episode_ends_and_wrap_around(make):
     stack_size, capacity, steps = 4, 50, 140  # ~7 episodes; the ring wraps almost three times
     env = make(stack_size)
-    buffer = FrameReplayBuffer(capacity, (84, 84), stack_size)
+    buffer = FrameReplayBuffer(capacity, env.observation_space.shape[1:], stack_size)
     seen = {}
     for t, (obs, _, reward, next_obs, terminated, truncated) in enumerate(rollout(env, steps, seed=1)):
         buffer.add(obs, t, reward, next_obs, terminated, truncated)  # the step number as action identifies it

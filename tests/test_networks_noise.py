@@ -44,7 +44,7 @@ def test_actor_respects_the_action_box_and_critic_returns_one_value_per_pair():
 
 
 def test_pixel_actor_and_critic_take_uint8_stacks():
-    frames = torch.randint(0, 256, (3, 4, 84, 84), dtype=torch.uint8)
+    frames = torch.randint(0, 256, (3, 4, 64, 64), dtype=torch.uint8)
     actions = PixelActor(np.array([-1.0, 0, 0]), np.array([1.0, 1, 1]))(frames)
     assert actions.shape == (3, 3) and (actions[:, 1:] >= 0).all()
     assert PixelCritic(3)(frames, actions).shape == (3,)

@@ -34,7 +34,7 @@ def test_carracing_preprocessing_passes_the_checker_and_crops_the_dashboard():
     env = CarRacingPreprocessing(gym.make("CarRacing-v3").unwrapped, action_repeat=3)
     check_env(env, skip_render_check=True)
     frame, _ = env.reset(seed=0)
-    assert frame.shape == (84, 84) and frame.dtype == np.uint8
+    assert frame.shape == (64, 64) and frame.dtype == np.uint8
     rgb = np.zeros((96, 96, 3), dtype=np.uint8)
     rgb[-12:] = 255  # a white dashboard disappears
     assert env.frame(rgb).max() == 0
