@@ -137,15 +137,15 @@ class Critic(nn.Module):
         return critic_value(self.body, self.encode(observations), actions.float())
 
 
-PIXEL_FEATURES = 32 * 6 * 6
+PIXEL_FEATURES = 32 * 6 * 6  # pixel_encoder's output on CarRacingPreprocessing's 64x64 frames
 
 
 def pixel_encoder(stack_size: int) -> nn.Sequential:
     """The first DQN's convolutions (Mnih et al. 2013): ``(batch, k, 64, 64)`` in [0, 1] ->
     conv 16 8x8 stride 4 -> conv 32 4x4 stride 2 -> flatten ``(batch, 32*6*6 = 1152)``, ReLU between.
 
-    Smaller than the Nature CNN because TD3 runs one encoder in each of five
-    networks (actor, two critics, their targets) at every learning step: on a
+    Smaller than the Nature CNN because TD3 runs an encoder in each of six
+    networks (actor, two critics, a target of each) at every learning step: on a
     CPU a TD3 learning step with it costs about a third of one with the Nature
     CNN on 84x84 frames (and 512 units after it).
     """
