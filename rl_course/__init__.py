@@ -7,9 +7,9 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
-from rl_course import checks as check  # noqa: E402
-from rl_course.budget import Budget, budget  # noqa: E402
-from rl_course.checkpoints import run_folder  # noqa: E402
-from rl_course.seeding import seed_env, seed_everything  # noqa: E402
+from rl_course import checks as check
+from rl_course.budget import Budget, budget
+from rl_course.checkpoints import run_folder
+from rl_course.seeding import seed_env, seed_everything
 
 __all__ = ["Budget", "budget", "check", "run_folder", "seed_env", "seed_everything"]

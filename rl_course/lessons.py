@@ -57,7 +57,7 @@ def your_definition(notebook: str, name: str):
     return definitions[name]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _definitions(path: Path, modified: int) -> dict:
     """The functions and classes that ``path``'s code cells define, with the imports and constants they use.
 

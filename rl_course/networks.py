@@ -8,7 +8,7 @@ Every ``forward`` checks its input shape and says what it expected.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch

@@ -6,7 +6,7 @@ Every function returns a ``matplotlib.figure.Figure`` and never calls
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np

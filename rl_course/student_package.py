@@ -94,7 +94,7 @@ def write_package(notebooks: list[Path], out: Path) -> Path:
     (package / "checks" / _key.RECORDED_KEY.name).write_bytes(pickle.dumps(recorded_answers(notebooks)))
     pyproject = (LIBRARY.parent / "pyproject.toml").read_text(encoding="utf-8")
     # the course's tests stay behind: drop their table (up to the next table, or the end)
-    pyproject = re.sub(r"\n\[tool\.pytest\.ini_options\]\n(?:(?!\n\[).)*", "", pyproject, flags=re.S)
+    pyproject = re.sub(r"\n\[tool\.pytest\.ini_options\]\n(?:(?!\n\[).)*", "", pyproject, flags=re.DOTALL)
     (out / "pyproject.toml").write_text(pyproject.replace('"rl_course.pretrained" = ', '"rl_course.checks" = '
                                                           '["recorded_key.pkl"]\n"rl_course.pretrained" = '))
     (out / "README.md").write_text(README)
@@ -139,7 +139,7 @@ def _defining_modules() -> dict[str, str]:
 
 def recorded_answers(notebooks: list[Path]) -> dict:
     """Run every visible check call on the reference solutions; return the answers the checks asked for."""
-    import rl_course.checks as checks
+    from rl_course import checks
     with _key.recording() as answers:
         for path in notebooks:
             for check, names, keywords in visible_check_calls(nbformat.read(path, as_version=4)):

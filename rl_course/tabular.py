@@ -9,7 +9,7 @@ Shapes: a Q-table is ``(n_states, n_actions)``; a state is an ``int``.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np

@@ -54,7 +54,7 @@ def edition(request, monkeypatch):
     """Run a check test twice: with the answer key package, and without it, from recorded answers only."""
     from rl_course.checks import _key
     if request.param == "student edition":
-        import rl_course.checks.key as key
+        from rl_course.checks import key
         modules = {info.name: importlib.import_module(f"{key.__name__}.{info.name}")
                    for info in pkgutil.iter_modules(key.__path__)}
         monkeypatch.setattr(_key, "_recorded", AnswersOnDemand(modules))

@@ -109,8 +109,8 @@ def main(argv: list[str] | None = None) -> None:
     for i, seed in enumerate(args.seeds):
         for side in ("ours", "sb3"):
             r = results[side][i]
-            print(f"{seed:>4} {side:<5} {str(r['solve_steps']):>11} {str(r['solve_s']):>8} {r['train_s']:>8} "
-                  f"{r['final']:>7} {str(r['stable']):>7}")
+            print(f"{seed:>4} {side:<5} {r['solve_steps']!s:>11} {r['solve_s']!s:>8} {r['train_s']:>8} "
+                  f"{r['final']:>7} {r['stable']!s:>7}")
     figures = {"seeds": args.seeds, "threads": args.threads}
     for side in ("ours", "sb3"):
         for key in ("solve_steps", "solve_s", "final", "stable"):

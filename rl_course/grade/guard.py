@@ -165,7 +165,7 @@ def _answer_key_files() -> list[str]:
 
     They hold the solutions and the mistakes' formulas, so the notebook may not read them.
     """
-    import rl_course.checks.key as key
+    from rl_course.checks import key
     files = []
     for info in pkgutil.iter_modules(key.__path__):
         module = importlib.import_module(f"{key.__name__}.{info.name}")
