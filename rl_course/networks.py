@@ -14,6 +14,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from rl_course.envs import CarRacingPreprocessing
+
 
 def mlp(sizes: Sequence[int], activation=nn.ReLU, output_activation=None) -> nn.Sequential:
     """Linear layers ``sizes[0] -> sizes[1] -> ... -> sizes[-1]`` with ``activation`` between them."""
@@ -137,7 +139,9 @@ class Critic(nn.Module):
         return critic_value(self.body, self.encode(observations), actions.float())
 
 
-PIXEL_FEATURES = 32 * 6 * 6  # pixel_encoder's output on CarRacingPreprocessing's 64x64 frames
+PIXEL_FRAME = CarRacingPreprocessing.FRAME_SIZE  # the pixel networks see CarRacing's frames, 64x64
+PIXEL_SIDE = ((PIXEL_FRAME - 8) // 4 + 1 - 4) // 2 + 1  # after conv1 (8x8, stride 4) and conv2 (4x4, stride 2): 6
+PIXEL_FEATURES = 32 * PIXEL_SIDE * PIXEL_SIDE
 
 
 def pixel_encoder(stack_size: int) -> nn.Sequential:
@@ -166,7 +170,7 @@ class PixelActor(PixelInput, Actor):
 
     def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(256,)):
         super().__init__(PIXEL_FEATURES, action_low, action_high, hidden)
-        self.input_shape = (stack_size, 64, 64)
+        self.input_shape = (stack_size, PIXEL_FRAME, PIXEL_FRAME)
         self.encoder = pixel_encoder(stack_size)
 
 
@@ -175,5 +179,5 @@ class PixelCritic(PixelInput, Critic):
 
     def __init__(self, action_dim: int, stack_size: int = 4, hidden=(256,)):
         super().__init__(PIXEL_FEATURES, action_dim, hidden)
-        self.input_shape = (stack_size, 64, 64)
+        self.input_shape = (stack_size, PIXEL_FRAME, PIXEL_FRAME)
         self.encoder = pixel_encoder(stack_size)
