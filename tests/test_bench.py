@@ -4,8 +4,12 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+import torch
 
+from rl_course.bench import runs
+from rl_course.buffers import FrameReplayBuffer
 from tests.conftest import ROOT
 
 
@@ -22,13 +26,25 @@ def test_buffers_benchmark_prints_a_table_and_its_json_figures():
 
 
 def test_runs_benchmark_times_each_long_run():
-    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "runs", "--updates", "1"],
+    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "runs", "--updates", "1", "--layouts"],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr
     figures = json.loads(done.stdout.strip().splitlines()[-1])
     assert [row["entry"] for row in figures["runs"]] == ["pong-dqn", "bipedal-td3", "carracing-td3"]
     assert all(row["update_ms"] > 0 and row["estimated_run_hours"] > 0 for row in figures["runs"])
+    assert all(row["update_ms_standard_layout"] > 0 for row in figures["runs"])
     assert [row["threads"] for row in figures["runs"]] == [2, 1, 1]  # each entry's own torch_threads
+
+
+def test_the_layout_comparison_samples_standard_stacks_and_restores_channels_last():
+    buffer = FrameReplayBuffer(20, (84, 84), 4)
+    stack = np.zeros((4, 84, 84), dtype=np.uint8)
+    for t in range(10):
+        buffer.add(stack, 0, 0.0, stack, False, False)
+    rng = np.random.default_rng(0)
+    with runs.stack_layout(channels_last=False):
+        assert buffer.sample(4, rng).observations.is_contiguous()
+    assert buffer.sample(4, rng).observations.is_contiguous(memory_format=torch.channels_last)
 
 
 def test_runs_benchmark_refuses_zero_threads():

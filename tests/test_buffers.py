@@ -126,6 +126,22 @@ def test_frame_buffer_matches_the_acting_frame_stack():
         assert np.array_equal(batch.next_observations[i].numpy(), expected[t][1])
 
 
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_frame_buffer_samples_stacks_laid_out_channels_last(n_step):
+    buffer = FrameReplayBuffer(50, (84, 84), 4, n_step=n_step)
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, 256, (4, 84, 84), dtype=np.uint8)
+    for t in range(20):
+        next_obs = np.concatenate([obs[1:], rng.integers(0, 256, (1, 84, 84), dtype=np.uint8)])
+        buffer.add(obs, t % 6, 1.0, next_obs, False, False)
+        obs = next_obs
+    batch = buffer.sample(8, rng)
+    for stacks in (batch.observations, batch.next_observations):
+        assert stacks.shape == (8, 4, 84, 84)
+        assert stacks.is_contiguous(memory_format=torch.channels_last)
+        assert stacks.float().is_contiguous(memory_format=torch.channels_last)
+
+
 def test_frame_buffer_memory_is_one_frame_per_transition():
     buffer = FrameReplayBuffer(100_000, (84, 84), 4)
     assert buffer.nbytes / buffer.capacity <= 1.1 * 84 * 84
