@@ -42,7 +42,7 @@ def test_the_layout_comparison_samples_standard_stacks_and_restores_channels_las
     for t in range(10):
         buffer.add(stack, 0, 0.0, stack, False, False)
     rng = np.random.default_rng(0)
-    with runs.stack_layout(channels_last=False):
+    with runs.stack_layout("standard"):
         assert buffer.sample(4, rng).observations.is_contiguous()
     assert buffer.sample(4, rng).observations.is_contiguous(memory_format=torch.channels_last)
 

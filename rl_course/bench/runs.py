@@ -33,10 +33,10 @@ ENTRIES = ("pong-dqn", "bipedal-td3", "carracing-td3")
 
 
 @contextmanager
-def stack_layout(channels_last: bool):
-    """Sample frame stacks channels-last (the buffers' own choice) or, for comparison, in the standard layout."""
+def stack_layout(layout: str):
+    """Sample frame stacks ``"channels_last"`` (the buffers' own choice) or, for comparison, ``"standard"``."""
     chosen = buffers.channels_last
-    if not channels_last:
+    if layout == "standard":
         buffers.channels_last = torch.Tensor.contiguous
     try:
         yield
@@ -44,17 +44,18 @@ def stack_layout(channels_last: bool):
         buffers.channels_last = chosen
 
 
-def update_ms(agent, updates: int, layouts: tuple[bool, ...]) -> dict[bool, float]:
+def update_ms(agent, updates: int, layouts: tuple[str, ...]) -> dict[str, float]:
     """Median milliseconds per ``agent.update()`` for each layout, timed in alternating rounds of 5."""
     rounds = {layout: [] for layout in layouts}
-    for i in range(0, updates, 5):
+    for first in range(0, updates, 5):
+        steps = range(first, min(first + 5, updates))
         for layout in layouts:
             with stack_layout(layout):
                 started = time.perf_counter()
-                for step in range(i, min(i + 5, updates)):
+                for step in steps:
                     agent.total_time_step = step + 1  # TD3's actor steps on every other call, as in training
                     agent.update()
-                rounds[layout].append(1000 * (time.perf_counter() - started) / (min(i + 5, updates) - i))
+                rounds[layout].append(1000 * (time.perf_counter() - started) / len(steps))
     return {layout: statistics.median(times) for layout, times in rounds.items()}
 
 
@@ -76,13 +77,13 @@ def measure(name: str, updates: int, threads: int | None = None, agent_steps: in
         observation = env.reset()[0] if terminated or truncated else next_observation
     step_seconds = (time.perf_counter() - started) / agent_steps
     agent.update()  # the first call builds the kernels' caches: not timed
-    milliseconds = update_ms(agent, updates, (True, False) if compare_layouts else (True,))
-    run_hours = entry["steps"] * (step_seconds + milliseconds[True] / 1000 / h["update_every"]) / 3600
+    milliseconds = update_ms(agent, updates, ("channels_last", "standard") if compare_layouts else ("channels_last",))
+    run_hours = entry["steps"] * (step_seconds + milliseconds["channels_last"] / 1000 / h["update_every"]) / 3600
     row = {"entry": name, "threads": threads, "agent_step_ms": round(1000 * step_seconds, 2),
-           "update_ms": round(milliseconds[True], 1), "steps": entry["steps"],
+           "update_ms": round(milliseconds["channels_last"], 1), "steps": entry["steps"],
            "estimated_run_hours": round(run_hours, 1)}
     if compare_layouts:
-        row["update_ms_standard_layout"] = round(milliseconds[False], 1)
+        row["update_ms_standard_layout"] = round(milliseconds["standard"], 1)
     return row
 
 
