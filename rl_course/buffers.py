@@ -132,9 +132,10 @@ def channels_last(stacks: torch.Tensor) -> torch.Tensor:
     """The same ``(batch, k, height, width)`` stacks, laid out in memory as ``(batch, height, width, k)``.
 
     Shape and values are unchanged; only the order in memory differs. A CPU's
-    convolutions (oneDNN) run on this layout without reordering: a DQN or TD3
-    learning step on pixels takes about a quarter less time, most of it in the
-    backward pass. ``.float()`` and ``/ 255`` inside the network keep the layout.
+    convolutions (oneDNN) run on this layout without reordering: a whole DQN or
+    TD3 learning step on pixels takes 15-20% less time (``bench runs --layouts``),
+    most of it saved in the backward pass. ``.float()`` and ``/ 255`` inside the
+    network keep the layout.
     """
     return stacks.contiguous(memory_format=torch.channels_last)
 

@@ -13,7 +13,7 @@ from both. Run it on an otherwise idle machine: the figures are wall-clock.
 ``--layouts`` also times the learning steps with the sampled frame stacks in
 the standard memory layout instead of channels-last (``buffers.channels_last``),
 alternating the two on the same agent in rounds of 5, so that a busy machine
-slows both alike: the ``update_ms_standard_layout`` column is what the layout saves.
+slows both alike: ``update_ms_standard_layout`` against ``update_ms`` is what the layout saves.
 """
 
 from __future__ import annotations
