@@ -182,12 +182,18 @@ class Agent(ABC):
         return self.metrics
 
     def evaluate(self, seeds: Sequence[int], env: gym.Env | None = None) -> Evaluation:
-        """The policy without exploration, one episode per seed (on ``env``, default the training env's copy)."""
+        """The policy without exploration, one episode per seed (on ``env``, default the training env's copy).
+
+        The random generators are put back as they were: evaluating draws nothing from training's
+        streams (a greedy action may still roll its die), so how often a run evaluates cannot change
+        what it learns.
+        """
         env = env if env is not None else self.env
 
         def policy(observation):
             with torch.no_grad():
                 return self.decide_agent_actions(observation, exploring=False)
+        generator_states = [(rng, rng.bit_generator.state) for rng in self.random_generators().values()]
         for network in self.networks.values():
             network.eval()
         try:
@@ -195,6 +201,8 @@ class Agent(ABC):
         finally:
             for network in self.networks.values():
                 network.train()
+            for rng, state in generator_states:
+                rng.bit_generator.state = state
 
     # ------------------------------------------------------------- weights and checkpoints
     def save(self, path: str | Path, names: Sequence[str] | None = None) -> None:

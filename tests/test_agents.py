@@ -9,6 +9,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
+from rl_course import dqn, pretrained
 from rl_course.agents import DQNBaseAgent, TD3BaseAgent, hard_update, soft_update
 from rl_course.buffers import ReplayBuffer
 from rl_course.networks import Actor, Critic, mlp
@@ -183,6 +184,20 @@ def test_evaluation_is_deterministic_and_restores_training_mode():
     first, second = agent.evaluate(range(5)), agent.evaluate(range(5))
     assert np.array_equal(first.returns, second.returns)
     assert agent.q_net.training
+
+
+def test_evaluating_during_training_leaves_what_is_learned_unchanged():
+    """Notebook 02's DQN rolls its die even at epsilon 0: evaluation must not take those numbers from training."""
+    h = {**pretrained.entry_of("cartpole-dqn")["hyperparameters"], "hidden": [16], "batch_size": 16}
+    weights = []
+    for eval_every in (None, 150):
+        torch.manual_seed(0)
+        agent = dqn.build_dqn_agent(gym.make("CartPole-v1"), h, 600, seed=0)
+        agent.train(600, warmup_steps=100, eval_every=eval_every, eval_seeds=range(2),
+                    eval_env=gym.make("CartPole-v1"), progress=False)
+        weights.append(agent.q_net.state_dict())
+    for name, value in weights[0].items():
+        assert torch.equal(value, weights[1][name]), f"{name} depends on how often the run evaluated"
 
 
 def test_evaluating_during_training_needs_its_own_env():
