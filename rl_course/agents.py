@@ -184,9 +184,9 @@ class Agent(ABC):
     def evaluate(self, seeds: Sequence[int], env: gym.Env | None = None) -> Evaluation:
         """The policy without exploration, one episode per seed (on ``env``, default the training env's copy).
 
-        The random generators are put back as they were: evaluating draws nothing from training's
-        streams (a greedy action may still roll its die), so how often a run evaluates cannot change
-        what it learns.
+        The random generators are put back as they were: a greedy action may still roll its die, but
+        training's streams go on as if no evaluation had happened, so how often a run evaluates cannot
+        change what it learns.
         """
         env = env if env is not None else self.env
 
