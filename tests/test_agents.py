@@ -190,8 +190,7 @@ def test_evaluating_during_training_leaves_what_is_learned_unchanged():
     """Notebook 02's DQN rolls its die even at epsilon 0: evaluation must not take those numbers from training."""
     h = {**pretrained.entry_of("cartpole-dqn")["hyperparameters"], "hidden": [16], "batch_size": 16}
     weights = []
-    for eval_every in (None, 150):
-        torch.manual_seed(0)
+    for eval_every in (None, 150):  # build_dqn_agent seeds torch itself
         agent = dqn.build_dqn_agent(gym.make("CartPole-v1"), h, 600, seed=0)
         agent.train(600, warmup_steps=100, eval_every=eval_every, eval_seeds=range(2),
                     eval_env=gym.make("CartPole-v1"), progress=False)
