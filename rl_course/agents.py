@@ -269,6 +269,13 @@ class Agent(ABC):
         random.setstate(tuple(state["python_rng"]))
 
 
+def parameters_not_in(network: nn.Module, *others: nn.Module) -> list[nn.Parameter]:
+    """``network``'s parameters that none of ``others`` holds: an actor that reads a critic's encoder
+    leaves that encoder to the critic's optimiser."""
+    held = {id(parameter) for other in others for parameter in other.parameters()}
+    return [parameter for parameter in network.parameters() if id(parameter) not in held]
+
+
 def frozen_copy(network: nn.Module) -> nn.Module:
     """A target network: a copy of ``network`` that the optimiser never touches."""
     target = copy.deepcopy(network)
@@ -348,21 +355,27 @@ class TD3BaseAgent(Agent):
     targets follow by soft updates every ``update_freq`` steps (the delayed
     policy update); ``update_behavior_network`` updates the critics every call
     and the actor only when ``self.total_time_step % self.update_freq == 0``.
+    ``saturation_penalty`` weighs ``td3.tanh_saturation`` in the actor's loss (0: plain TD3).
     """
 
     def __init__(self, env, replay_buffer, actor: nn.Module, critic1: nn.Module, critic2: nn.Module, noise,
                  seed: int, *, gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 3e-4,
                  lr_critic: float = 3e-4, batch_size: int = 256, update_freq: int = 2, target_noise: float = 0.2,
-                 noise_clip: float = 0.5, device="cpu", metrics: MetricsLog | None = None):
+                 noise_clip: float = 0.5, saturation_penalty: float = 0.0, device="cpu",
+                 metrics: MetricsLog | None = None):
+        if saturation_penalty < 0:
+            raise ValueError(f"saturation_penalty is a weight on the actor's loss, at least 0; got {saturation_penalty}")
         super().__init__(env, replay_buffer, seed, device, metrics)
         self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
         self.update_freq, self.target_noise, self.noise_clip = update_freq, target_noise, noise_clip
+        self.saturation_penalty = saturation_penalty
         self.actor_net = actor.to(self.device)
         self.critic_net1, self.critic_net2 = critic1.to(self.device), critic2.to(self.device)
         self.target_actor_net = frozen_copy(self.actor_net)
         self.target_critic_net1, self.target_critic_net2 = frozen_copy(self.critic_net1), frozen_copy(self.critic_net2)
         # fused Adam: one kernel per step instead of a dozen per tensor, a third of TD3's update time on a CPU
-        self.actor_opt = torch.optim.Adam(self.actor_net.parameters(), lr=lr_actor, fused=True)
+        self.actor_opt = torch.optim.Adam(parameters_not_in(self.actor_net, self.critic_net1, self.critic_net2),
+                                          lr=lr_actor, fused=True)
         self.critic_opt1 = torch.optim.Adam(self.critic_net1.parameters(), lr=lr_critic, fused=True)
         self.critic_opt2 = torch.optim.Adam(self.critic_net2.parameters(), lr=lr_critic, fused=True)
         self.networks = {"actor_net": self.actor_net, "critic_net1": self.critic_net1, "critic_net2": self.critic_net2,

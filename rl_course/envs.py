@@ -124,15 +124,41 @@ class GrassPenalty(gym.Wrapper):
         return observation, reward, terminated, truncated or self.frames_on_grass >= self.patience, info
 
 
+class BrakeLimit(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
+    """CarRacing with the brake capped: the action space's brake runs from 0 to ``max_brake`` (not 1).
+
+    Half the uniform box brakes harder than it accelerates, so random actions
+    and a fresh actor (its tanh centred, brake 0.5) leave the car standing; no
+    lap needs more than a touch of the brake. Actions are clipped to the new
+    box, so a brake above the cap (a rounding error of the actor's squash)
+    brakes at the cap.
+    """
+
+    def __init__(self, env: gym.Env, max_brake: float):
+        gym.utils.RecordConstructorArgs.__init__(self, max_brake=max_brake)
+        gym.ActionWrapper.__init__(self, env)
+        if not 0 < max_brake <= env.action_space.high[2]:
+            raise ValueError(f"max_brake must be in (0, {env.action_space.high[2]}], got {max_brake}")
+        high = env.action_space.high.copy()
+        high[2] = max_brake
+        self.action_space = gym.spaces.Box(env.action_space.low, high, dtype=env.action_space.dtype)
+
+    def action(self, action):
+        return np.clip(action, self.action_space.low, self.action_space.high)
+
+
 def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: dict | None = None,
-                   **make_kwargs) -> gym.Env:
+                   max_brake: float | None = None, **make_kwargs) -> gym.Env:
     """CarRacing-v3 as the TD3 lab's agent sees it: 64x64 grayscale frames without the dashboard, each
     action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 64, 64)`` uint8.
 
     ``grass_penalty``: the keyword arguments of ``GrassPenalty`` to train on the custom reward
     (per frame, under the action repeat); ``None`` keeps the task's own reward, for evaluation.
+    ``max_brake``: ``BrakeLimit``'s cap on the brake; ``None`` keeps the full [0, 1].
     """
     env = gym.make("CarRacing-v3", **make_kwargs)
+    if max_brake is not None:
+        env = BrakeLimit(env, max_brake)
     if grass_penalty is not None:
         env = GrassPenalty(env, **grass_penalty)
     env = CarRacingPreprocessing(env, action_repeat=action_repeat)

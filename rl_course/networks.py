@@ -118,8 +118,12 @@ class Actor(nn.Module):
         check_input(observations, self.input_shape, type(self).__name__)
         return observations.float()
 
+    def raw(self, observations: torch.Tensor) -> torch.Tensor:
+        """The body's output before the squash ``(batch, action_dim)``: where tanh saturates, it is large."""
+        return self.body(self.encode(observations))
+
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        return squash_to_bounds(self.body(self.encode(observations)), self.action_low, self.action_high)
+        return squash_to_bounds(self.raw(observations), self.action_low, self.action_high)
 
 
 class Critic(nn.Module):
@@ -141,20 +145,25 @@ class Critic(nn.Module):
 
 PIXEL_FRAME = CarRacingPreprocessing.FRAME_SIZE  # the pixel networks see CarRacing's frames, 64x64
 PIXEL_SIDE = ((PIXEL_FRAME - 8) // 4 + 1 - 4) // 2 + 1  # after conv1 (8x8, stride 4) and conv2 (4x4, stride 2): 6
-PIXEL_FEATURES = 32 * PIXEL_SIDE * PIXEL_SIDE
+PIXEL_FEATURES = 50  # the trunk's width: what the MLP after the encoder sees
 
 
 def pixel_encoder(stack_size: int) -> nn.Sequential:
-    """The first DQN's convolutions (Mnih et al. 2013): ``(batch, k, 64, 64)`` in [0, 1] ->
-    conv 16 8x8 stride 4 -> conv 32 4x4 stride 2 -> flatten ``(batch, 32*6*6 = 1152)``, ReLU between.
+    """The first DQN's convolutions (Mnih et al. 2013) and a normalised trunk: ``(batch, k, 64, 64)`` in [0, 1] ->
+    conv 16 8x8 stride 4 -> conv 32 4x4 stride 2 -> flatten 32*6*6 = 1152 -> linear 50 -> LayerNorm -> tanh
+    ``(batch, 50)``, ReLU between the convolutions.
 
     Smaller than the Nature CNN because TD3 runs an encoder in each of six
     networks (actor, two critics, a target of each) at every learning step: on a
     CPU a TD3 learning step with it costs about a third of one with the Nature
-    CNN on 84x84 frames (and 512 units after it).
+    CNN on 84x84 frames (and 512 units after it). The trunk (Yarats et al.'s
+    SAC-AE and DrQ) bounds and normalises the features, so the critic's 3 action
+    inputs join 50 features of a known scale rather than 1,152 unbounded ones.
     """
     return nn.Sequential(nn.Conv2d(stack_size, 16, kernel_size=8, stride=4), nn.ReLU(),
-                         nn.Conv2d(16, 32, kernel_size=4, stride=2), nn.ReLU(), nn.Flatten())
+                         nn.Conv2d(16, 32, kernel_size=4, stride=2), nn.ReLU(), nn.Flatten(),
+                         nn.Linear(32 * PIXEL_SIDE * PIXEL_SIDE, PIXEL_FEATURES), nn.LayerNorm(PIXEL_FEATURES),
+                         nn.Tanh())
 
 
 class PixelInput:
@@ -166,12 +175,24 @@ class PixelInput:
 
 
 class PixelActor(PixelInput, Actor):
-    """``Actor`` on frames: ``(batch, k, 64, 64)`` uint8 -> actions ``(batch, action_dim)``."""
+    """``Actor`` on frames: ``(batch, k, 64, 64)`` uint8 -> actions ``(batch, action_dim)``.
 
-    def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(256,)):
+    With ``encoder`` (a critic's), the actor reads the critic's features and leaves
+    them to the critic to learn: the features come out detached, and the agent's
+    actor optimiser skips them. An actor with its own encoder learns it from
+    dQ/da alone, too weak a signal to learn what a track looks like (Yarats et
+    al. 2019, SAC-AE): on CarRacing it ended up ignoring the frames.
+    """
+
+    def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(256,), encoder: nn.Module | None = None):
         super().__init__(PIXEL_FEATURES, action_low, action_high, hidden)
         self.input_shape = (stack_size, PIXEL_FRAME, PIXEL_FRAME)
-        self.encoder = pixel_encoder(stack_size)
+        self.shares_encoder = encoder is not None
+        self.encoder = encoder if encoder is not None else pixel_encoder(stack_size)
+
+    def encode(self, frames: torch.Tensor) -> torch.Tensor:
+        features = super().encode(frames)
+        return features.detach() if self.shares_encoder else features
 
 
 class PixelCritic(PixelInput, Critic):

@@ -63,6 +63,18 @@ def critic_step(critic: nn.Module, optimizer: torch.optim.Optimizer, batch: Batc
     return loss.item()
 
 
+def tanh_saturation(actor: nn.Module, observations: torch.Tensor) -> torch.Tensor:
+    """mean(raw^2) of the actor's outputs before tanh, a scalar: small while the actor stays off tanh's flat ends.
+
+    Added to the actor's loss with a small weight, it keeps the actions where
+    the critic's gradient still reaches the actor: once tanh saturates, the
+    actor stops hearing dQ/da and keeps its corner of the action box even where
+    the critic has learnt better (the action penalty of Andrychowicz et al.'s
+    HER, on the raw outputs).
+    """
+    return actor.raw(observations).pow(2).mean()
+
+
 def vector_networks(obs_dim, action_low, action_high, hidden):
     """TD3's actor and twin critics for vector observations, each an MLP of ``hidden`` sizes (400, 300 in the paper).
 
@@ -115,7 +127,8 @@ class TD3Agent(TD3BaseAgent):
         if self.twin_q:
             losses["critic_loss2"] = critic_step(self.critic_net2, self.critic_opt2, batch, targets)
         if self.total_time_step % self.update_freq == 0:  # the delayed policy update
-            loss = actor_loss(self.actor_net, self.critic_net1, batch.observations)
+            loss = (actor_loss(self.actor_net, self.critic_net1, batch.observations)
+                    + self.saturation_penalty * tanh_saturation(self.actor_net, batch.observations))
             self.actor_opt.zero_grad()
             loss.backward()
             self.actor_opt.step()
@@ -127,9 +140,9 @@ def build_td3_agent(env, hyperparameters: dict, seed: int, device="cpu", metrics
     """A ``TD3Agent`` configured by a registry entry's hyperparameters.
 
     Vector observations get MLP networks of ``hidden`` sizes; frame stacks
-    ``(k, 64, 64)`` get the pixel networks and the frame replay buffer.
+    ``(k, 64, 64)`` get the pixel networks (the actor on critic 1's encoder) and the frame replay buffer.
     ``hyperparameters``: hidden, lr_actor, lr_critic, batch_size, buffer_size, gamma, tau,
-    noise_sigma, target_noise, noise_clip, update_freq.
+    noise_sigma, target_noise, noise_clip, update_freq, and optionally saturation_penalty (default 0).
     """
     h = hyperparameters
     observation_shape, action_space = env.observation_space.shape, env.action_space
@@ -137,8 +150,8 @@ def build_td3_agent(env, hyperparameters: dict, seed: int, device="cpu", metrics
     torch.manual_seed(seed)
     if len(observation_shape) == 3:
         stack_size = observation_shape[0]
-        actor = PixelActor(action_space.low, action_space.high, stack_size, tuple(h["hidden"]))
         critics = [PixelCritic(action_dim, stack_size, tuple(h["hidden"])) for _ in range(2)]
+        actor = PixelActor(action_space.low, action_space.high, stack_size, tuple(h["hidden"]), critics[0].encoder)
         buffer = FrameReplayBuffer(h["buffer_size"], observation_shape[1:], stack_size, action_space.shape,
                                    action_dtype=np.float32, device=device)
     else:
@@ -149,4 +162,4 @@ def build_td3_agent(env, hyperparameters: dict, seed: int, device="cpu", metrics
     return TD3Agent(env, buffer, actor, *critics, noise, seed, gamma=h["gamma"], tau=h["tau"],
                     lr_actor=h["lr_actor"], lr_critic=h["lr_critic"], batch_size=h["batch_size"],
                     update_freq=h["update_freq"], target_noise=h["target_noise"], noise_clip=h["noise_clip"],
-                    device=device, metrics=metrics)
+                    saturation_penalty=h.get("saturation_penalty", 0.0), device=device, metrics=metrics)

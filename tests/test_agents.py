@@ -256,3 +256,23 @@ def test_a_pixel_dqn_bootstraps_n_steps_ahead_with_gamma_to_the_n():
 def test_a_polyak_rate_outside_0_to_1_is_refused(tau):
     with pytest.raises(ValueError, match=r"in \(0, 1\]"):
         TinyDQN(gym.make("CartPole-v1"), ReplayBuffer(10, (4,)), mlp([4, 8, 2]), 0, epsilon_at=lambda step: 0.1, tau=tau)
+
+
+def test_the_saturation_penalty_pulls_a_saturated_actor_back_where_the_critic_reaches_it():
+    from rl_course.td3 import tanh_saturation
+    actor = make_td3().actor_net
+    with torch.no_grad():
+        actor.body[-1].bias.fill_(5.0)  # tanh(5) = 0.9999: the critic's gradient barely gets through
+    observations = torch.randn(8, 3)
+    penalty = tanh_saturation(actor, observations)
+    assert torch.isclose(penalty, actor.raw(observations).pow(2).mean())
+    penalty.backward()
+    assert actor.body[-1].bias.grad.item() > 1.0  # a descent step lowers the raw output, off tanh's flat end
+
+
+def test_a_negative_saturation_penalty_is_refused():
+    env = gym.make("Pendulum-v1")
+    low, high = env.action_space.low, env.action_space.high
+    with pytest.raises(ValueError, match="saturation_penalty is a weight on the actor's loss, at least 0"):
+        TinyTD3(env, ReplayBuffer(10, (3,), (1,), action_dtype=np.float32), Actor(3, low, high, (8,)),
+                Critic(3, 1, (8,)), Critic(3, 1, (8,)), GaussianNoise(1, 0.1, 0), 0, saturation_penalty=-0.1)

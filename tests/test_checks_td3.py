@@ -112,12 +112,19 @@ class ThroughCritic(td3.TD3Agent):
 
 class ActorThroughCritic2(ThroughCritic):
     def actor_step(self, observations):
-        return actor_loss(self.actor_net, self.critic_net2, observations)
+        return (actor_loss(self.actor_net, self.critic_net2, observations)
+                + self.saturation_penalty * td3.tanh_saturation(self.actor_net, observations))
 
 
 class ActorWrongSign(ThroughCritic):
     def actor_step(self, observations):
-        return self.critic_net1(observations, self.actor_net(observations)).mean()
+        return (self.critic_net1(observations, self.actor_net(observations)).mean()
+                + self.saturation_penalty * td3.tanh_saturation(self.actor_net, observations))
+
+
+class WithoutSaturationPenalty(ThroughCritic):
+    def actor_step(self, observations):
+        return actor_loss(self.actor_net, self.critic_net1, observations)
 
 
 class NoTargetUpdate(td3.TD3Agent):
@@ -145,6 +152,7 @@ class Unsmoothed(td3.TD3Agent):
     (EveryStepActor, "the actor changed at step 1"),
     (ActorThroughCritic2, "actor_net differs from TD3's; the actor climbs critic 1"),
     (ActorWrongSign, "actor_net differs from TD3's; the actor climbs critic 1"),
+    (WithoutSaturationPenalty, "actor_net differs from TD3's; .* plus self.saturation_penalty"),
     (NoTargetUpdate, "the target networks did not move"),
     (CriticOnce, "critic_net2 did not change at step 1"),
     (Unsmoothed, "critic_net1 differs from TD3's; the critics learn from the clipped double-Q target with smoothed"),

@@ -50,6 +50,24 @@ def test_pixel_actor_and_critic_take_uint8_stacks():
     assert PixelCritic(3)(frames, actions).shape == (3,)
 
 
+def test_a_pixel_actor_on_a_critics_encoder_leaves_it_to_the_critic():
+    from rl_course.agents import parameters_not_in
+    from rl_course.ddpg import actor_loss
+
+    critic = PixelCritic(3)
+    actor = PixelActor(np.array([-1.0, 0, 0]), np.array([1.0, 1, 1]), encoder=critic.encoder)
+    own = parameters_not_in(actor, critic)
+    assert len(own) == len(list(actor.body.parameters())) and critic.encoder is actor.encoder
+    frames = torch.randint(0, 256, (5, 4, 64, 64), dtype=torch.uint8)
+    actor_loss(actor, critic, frames).backward()
+    # the actor's loss reaches the encoder only through the critic's own path, never the actor's
+    through_critic = [p.grad.clone() for p in critic.encoder.parameters()]
+    critic.zero_grad()
+    critic(frames, actor(frames).detach()).sum().backward()
+    assert all(torch.allclose(a, -b / 5, atol=1e-6) for a, b in zip(through_critic, (p.grad for p in critic.encoder.parameters())))
+    assert all(p.grad is not None for p in own)
+
+
 def test_mlp_needs_two_sizes():
     assert len(mlp([3, 4, 5])) == 3
     with pytest.raises(ValueError, match="at least input and output sizes"):

@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 from rl_course import plotting, pretrained, tabular
 from rl_course.checkpoints import atomic_write
-from rl_course.envs import CarRacingPreprocessing, DiscretizeObservation, make_atari
+from rl_course.envs import BrakeLimit, CarRacingPreprocessing, DiscretizeObservation, make_atari, make_carracing
 from rl_course.evaluation import evaluate
 from rl_course.video import embed_mp4, encode_mp4, record_episode
 from tests.conftest import ROOT
@@ -45,6 +45,15 @@ def test_carracing_preprocessing_rejects_other_frames_and_repeats():
         CarRacingPreprocessing(gym.make("CartPole-v1"))
     with pytest.raises(ValueError, match="action_repeat must be at least 1"):
         CarRacingPreprocessing(gym.make("CarRacing-v3"), action_repeat=0)
+
+
+def test_the_brake_limit_narrows_the_action_space_and_caps_the_brake():
+    env = make_carracing(max_brake=0.2)  # the frame stack sees the narrowed box
+    assert np.allclose(env.action_space.low, [-1, 0, 0]) and np.allclose(env.action_space.high, [1, 1, 0.2])
+    limit = BrakeLimit(gym.make("CarRacing-v3"), max_brake=0.2)
+    assert np.allclose(limit.action(np.array([-1.5, 0.5, 0.9], dtype=np.float32)), [-1, 0.5, 0.2])
+    with pytest.raises(ValueError, match=r"max_brake must be in \(0, 1.0\]"):
+        BrakeLimit(gym.make("CarRacing-v3"), max_brake=0.0)
 
 
 def test_atari_preprocessing_gives_84x84_grayscale_stacks():

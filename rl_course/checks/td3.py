@@ -130,7 +130,7 @@ def small_agent(agent_class, seed: int):
         buffer.add(observation, action, reward, next_observation, terminated, truncated)
         observation = env.reset()[0] if terminated or truncated else next_observation
     return agent_class(env, buffer, actor, *critics, noise.GaussianNoise(1, 0.1, seed), seed, batch_size=32,
-                       update_freq=2, lr_actor=1e-2, lr_critic=1e-2)
+                       update_freq=2, lr_actor=1e-2, lr_critic=1e-2, saturation_penalty=0.5)
 
 
 def parameters_of(agent) -> dict[str, np.ndarray]:
@@ -183,7 +183,7 @@ def _hint(network: str) -> str:
         return ("the critics learn from the clipped double-Q target with smoothed target actions "
                 "(smoothed_target_action, then clipped_double_q_target), by the squared TD error")
     return ("the actor climbs critic 1: minimise -critic_net1(s, actor_net(s)).mean() (not critic 2, and mind "
-            "the sign), with actor_opt")
+            "the sign) plus self.saturation_penalty * tanh_saturation(actor_net, s), with actor_opt")
 
 
 class ScriptedCar(gym.Env):
