@@ -150,8 +150,12 @@ def test_every_registry_entry_loads_and_says_how_it_was_made():
                 pretrained.load(name)
             continue
         shipped = pretrained.load(name)
-        points = entry["episodes"] if entry["algorithm"] == "q_learning" else entry["steps"] // entry["eval_every"]
-        assert shipped.curves.shape == (len(entry["seeds"]), points)
+        if entry["algorithm"] == "q_learning":
+            assert shipped.curves.shape == (len(entry["seeds"]), entry["episodes"])
+        else:  # one point per evaluation, every eval_every steps up to the last (a resumed run may start later)
+            eval_steps = shipped.arrays["eval_steps"]
+            assert shipped.curves.shape == (len(entry["seeds"]), len(eval_steps))
+            assert (eval_steps % entry["eval_every"] == 0).all() and eval_steps[-1] == entry["steps"]
         assert entry["wall_time_s"] > 0 and entry["hardware"]
         env = shipped.make_env()
         assert env.action_space.contains(shipped.policy()(env.reset(seed=0)[0]))
