@@ -94,7 +94,7 @@ class Pretrained:
 
 
 def registry() -> dict:
-    return json.loads(REGISTRY.read_text())
+    return json.loads(REGISTRY.read_text(encoding="utf-8"))
 
 
 def entry_of(name: str) -> dict:
@@ -226,7 +226,13 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
             np.savez_compressed(file, **arrays)
 
     atomic_write(FOLDER / entry["file"], write_arrays)
+    write_entry(name, entry)
+    return entry
+
+
+def write_entry(name: str, entry: dict) -> None:
+    """Replace entry ``name`` in ``registry.json``, atomically, the other entries as they are."""
     entries = registry()
     entries[name] = entry
-    atomic_write(REGISTRY, lambda path: path.write_text(json.dumps(entries, indent=2) + "\n"))
-    return entry
+    text = json.dumps(entries, indent=2, ensure_ascii=False) + "\n"  # the ablations' variants are named "σ=0.1"
+    atomic_write(REGISTRY, lambda path: path.write_text(text, encoding="utf-8"))

@@ -1,4 +1,4 @@
-"""Command line of :mod:`rl_course.pretrained`: list, evaluate, train."""
+"""Command line of :mod:`rl_course.pretrained`: list, evaluate, train, ablate."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 
 import torch
 
-from rl_course import pretrained
+from rl_course import ablations, pretrained
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -23,6 +23,11 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("name")
     train.add_argument("--checkpoint-dir", default="runs/pretrained",
                        help="where long runs checkpoint, and resume from (default %(default)s)")
+    ablate = commands.add_parser("ablate", help="train a TD3 entry's ablations at their full budget")
+    ablate.add_argument("name")
+    ablate.add_argument("--jobs", type=int, default=1, help="runs trained at once, each in its own process")
+    ablate.add_argument("--checkpoint-dir", default="runs/pretrained",
+                        help="where the runs checkpoint, and resume from (default %(default)s)")
     args = parser.parse_args(argv)
     try:
         if args.command == "list":
@@ -38,6 +43,11 @@ def main(argv: list[str] | None = None) -> None:
             result = pretrained.evaluate_pretrained(args.name, args.episodes, args.seed)
             print(result.table())
             print(json.dumps({"name": args.name, **result.summary()}))
+        elif args.command == "ablate":
+            if args.jobs < 1:
+                parser.error("--jobs must be at least 1")
+            block = ablations.ablate(args.name, args.checkpoint_dir, args.jobs)
+            print(f"ablated {args.name} in {block['wall_time_s']} s of runs on {block['hardware']}")
         else:
             entry = pretrained.train(args.name, args.checkpoint_dir)
             print(f"trained {args.name} in {entry['wall_time_s']} s on {entry['hardware']}")

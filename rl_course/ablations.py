@@ -1,0 +1,124 @@
+"""A TD3 entry's ablations at their full budget: each variant is the entry's own run with one switch changed.
+
+    python -m rl_course.pretrained ablate carracing-td3 [--jobs 2] [--checkpoint-dir runs/pretrained]
+
+The entry's ``"ablations"`` block lists the studies, each a few variants and
+their switches (``{"twin Q": {"TD3": {}, "single Q": {"twin_q": false}}}``),
+the budget (``steps``, ``eval_every``, ``eval_episodes``) and the ``file`` the
+curves go to. The switches are those of notebook 05's ``make_agent``:
+``twin_q`` and ``target_smoothing`` (the agent's), ``update_freq``,
+``noise_sigma`` and ``saturation_penalty`` (hyperparameters) and
+``custom_reward`` (``false``: train on the task's own reward, without the
+entry's ``train_env_kwargs``). Variants with the same switches, every study's
+default among them, are one run. Each run checkpoints into ``checkpoint_dir``:
+the same command resumes the unfinished runs and reads the finished ones back.
+``jobs`` runs train side by side, each in its own process on the entry's torch threads.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rl_course import pretrained, td3
+from rl_course.checkpoints import atomic_write
+
+AGENT_SWITCHES = ("twin_q", "target_smoothing")
+HYPERPARAMETER_SWITCHES = ("update_freq", "noise_sigma", "saturation_penalty")
+SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
+
+
+def run_name(switches: dict) -> str:
+    """The run's name in the curves file: ``"default"``, or its switches, ``"twin_q=False"``."""
+    return ",".join(f"{key}={value}" for key, value in sorted(switches.items())) or "default"
+
+
+def runs_of(studies: dict) -> dict[str, dict]:
+    """The distinct runs of the studies, by :func:`run_name`; unknown switches are refused."""
+    runs = {}
+    for study, variants in studies.items():
+        for variant, switches in variants.items():
+            unknown = sorted(set(switches) - set(SWITCHES))
+            if unknown:
+                raise ValueError(f"ablation {study!r} / {variant!r}: unknown switches {unknown}; "
+                                 f"the switches are {', '.join(SWITCHES)}")
+            runs[run_name(switches)] = switches
+    return runs
+
+
+def train_run(entry: dict, switches: dict, checkpoint: Path) -> tuple[np.ndarray, np.ndarray, float]:
+    """One variant: ``(evaluation steps, evaluation returns, seconds of training and evaluation)``."""
+    budget, seed = entry["ablations"], entry["seeds"][0]
+    h = {**entry["hyperparameters"], **{key: switches[key] for key in HYPERPARAMETER_SWITCHES if key in switches}}
+    reward_kwargs = entry.get("train_env_kwargs", {}) if switches.get("custom_reward", True) else {}
+    agent = td3.build_td3_agent(pretrained.make_env(entry, **reward_kwargs), h, seed)
+    for key in AGENT_SWITCHES:
+        setattr(agent, key, switches.get(key, True))
+    if checkpoint.exists():
+        agent.load_checkpoint(checkpoint)
+    eval_seed = entry.get("eval_seed", pretrained.DEFAULT_EVALUATION_SEED)
+    metrics = agent.train(budget["steps"], warmup_steps=h["warmup_steps"], update_every=h["update_every"],
+                          eval_every=budget["eval_every"], eval_seeds=range(eval_seed, eval_seed + budget["eval_episodes"]),
+                          eval_env=pretrained.make_env(entry), checkpoint_path=checkpoint,
+                          checkpoint_every=entry["checkpoint_every"], progress=False)
+    steps, returns = metrics.series("eval_return")
+    return steps, returns, agent.train_seconds + agent.eval_seconds
+
+
+def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
+    """Train entry ``name``'s ablations, write their curves file and the block's wall time and hardware."""
+    entry = pretrained.entry_of(name)
+    if entry["algorithm"] != "td3" or "ablations" not in entry:
+        raise ValueError(f"{name}: ablations need a td3 entry with an 'ablations' block")
+    if jobs < 1:
+        raise ValueError(f"jobs is how many runs train at once, at least 1; got {jobs}")
+    runs = runs_of(entry["ablations"]["studies"])
+    threads = entry.get("torch_threads", 1)
+    torch.set_num_threads(threads)  # for the hardware line: each run's threads
+    checkpoint_dir = Path(checkpoint_dir)
+    checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    # spawned, not forked: each process starts its own torch, on the entry's threads as its own run
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=torch.set_num_threads, initargs=(threads,)) as pool:
+        futures = {pool.submit(train_run, entry, switches, checkpoint_dir / f"{name}-ablation-{run}.pt"): run
+                   for run, switches in runs.items()}
+        finished = {}
+        for future in as_completed(futures):  # a line per finished run: hours apart at the full budget
+            finished[futures[future]] = steps, returns, seconds = future.result()
+            print(f"{name} {futures[future]}: evaluations {np.round(returns, 1).tolist()}, {seconds:.0f} s", flush=True)
+    results = [finished[run] for run in runs]
+    steps = results[0][0]
+    if any(not np.array_equal(run_steps, steps) for run_steps, _, _ in results):
+        raise ValueError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
+                         "were some checkpointed under another budget? Move them away and rerun")
+    arrays = {"runs": np.array(list(runs)), "eval_steps": steps,
+              "curves": np.stack([returns for _, returns, _ in results]).astype(np.float32),
+              "seconds": np.array([seconds for _, _, seconds in results])}
+
+    def write_arrays(path):
+        with open(path, "wb") as file:  # a file object, so numpy does not append ".npz" to the name
+            np.savez_compressed(file, **arrays)
+
+    block = entry["ablations"]
+    atomic_write(pretrained.FOLDER / block["file"], write_arrays)
+    block["wall_time_s"] = round(float(arrays["seconds"].sum()), 1)
+    block["hardware"] = f"{pretrained.hardware()}, {min(jobs, len(runs))} run(s) at a time"
+    pretrained.write_entry(name, entry)
+    return block
+
+
+def load_ablations(name: str) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
+    """The shipped curves: ``(study, variant) -> (evaluation steps, evaluation returns)``."""
+    block = pretrained.entry_of(name)["ablations"]
+    path = pretrained.FOLDER / block["file"]
+    if not path.exists():
+        raise FileNotFoundError(f"{path.name} is missing; reproduce it with `{block['command']}`")
+    with np.load(path) as data:
+        curves = dict(zip(data["runs"].tolist(), data["curves"]))
+        steps = data["eval_steps"]
+    return {(study, variant): (steps, curves[run_name(switches)])
+            for study, variants in block["studies"].items() for variant, switches in variants.items()}
