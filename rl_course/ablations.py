@@ -30,6 +30,9 @@ from rl_course.checkpoints import atomic_write
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
 HYPERPARAMETER_SWITCHES = ("update_freq", "noise_sigma", "saturation_penalty")
 SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
+# what each run keeps: its evaluations, and its training episodes (the lab's TensorBoard curve: the training
+# reward, with exploration noise)
+LOGGED = ("eval_return", "episode_return")
 
 
 def run_name(switches: dict) -> str:
@@ -50,8 +53,8 @@ def runs_of(studies: dict) -> dict[str, dict]:
     return runs
 
 
-def train_run(entry: dict, switches: dict, checkpoint: Path) -> tuple[np.ndarray, np.ndarray, float]:
-    """One variant: ``(evaluation steps, evaluation returns, seconds of training and evaluation)``."""
+def train_run(entry: dict, switches: dict, checkpoint: Path) -> tuple[dict, float]:
+    """One variant: its series ``metric -> (steps, values)`` of :data:`LOGGED`, and its seconds (training, evaluations)."""
     budget, seed = entry["ablations"], entry["seeds"][0]
     h = {**entry["hyperparameters"], **{key: switches[key] for key in HYPERPARAMETER_SWITCHES if key in switches}}
     reward_kwargs = entry.get("train_env_kwargs", {}) if switches.get("custom_reward", True) else {}
@@ -65,8 +68,7 @@ def train_run(entry: dict, switches: dict, checkpoint: Path) -> tuple[np.ndarray
                           eval_every=budget["eval_every"], eval_seeds=range(eval_seed, eval_seed + budget["eval_episodes"]),
                           eval_env=pretrained.make_env(entry), checkpoint_path=checkpoint,
                           checkpoint_every=entry["checkpoint_every"], progress=False)
-    steps, returns = metrics.series("eval_return")
-    return steps, returns, agent.train_seconds + agent.eval_seconds
+    return {metric: metrics.series(metric) for metric in LOGGED}, agent.train_seconds + agent.eval_seconds
 
 
 def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
@@ -77,27 +79,14 @@ def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
     if jobs < 1:
         raise ValueError(f"jobs is how many runs train at once, at least 1; got {jobs}")
     runs = runs_of(entry["ablations"]["studies"])
-    threads = entry.get("torch_threads", 1)
-    torch.set_num_threads(threads)  # for the hardware line: each run's threads
-    checkpoint_dir = Path(checkpoint_dir)
-    checkpoint_dir.mkdir(parents=True, exist_ok=True)
-    # spawned, not forked: each process starts its own torch, on the entry's threads as its own run
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=torch.set_num_threads, initargs=(threads,)) as pool:
-        futures = {pool.submit(train_run, entry, switches, checkpoint_dir / f"{name}-ablation-{run}.pt"): run
-                   for run, switches in runs.items()}
-        finished = {}
-        for future in as_completed(futures):  # a line per finished run: hours apart at the full budget
-            finished[futures[future]] = steps, returns, seconds = future.result()
-            print(f"{name} {futures[future]}: evaluations {np.round(returns, 1).tolist()}, {seconds:.0f} s", flush=True)
-    results = [finished[run] for run in runs]
-    steps = results[0][0]
-    if any(not np.array_equal(run_steps, steps) for run_steps, _, _ in results):
+    finished = train_runs(name, entry, runs, Path(checkpoint_dir), jobs)
+    if len({tuple(series["eval_return"][0]) for series, _ in finished.values()}) > 1:
         raise ValueError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
                          "were some checkpointed under another budget? Move them away and rerun")
-    arrays = {"runs": np.array(list(runs)), "eval_steps": steps,
-              "curves": np.stack([returns for _, returns, _ in results]).astype(np.float32),
-              "seconds": np.array([seconds for _, _, seconds in results])}
+    arrays = {"runs": np.array(list(runs)), "seconds": np.array([finished[run][1] for run in runs])}
+    for index, run in enumerate(runs):  # the series differ in length (episodes): one pair of arrays each
+        for metric, (steps, values) in finished[run][0].items():
+            arrays[f"{metric}_steps_{index}"], arrays[f"{metric}_{index}"] = steps, values.astype(np.float32)
 
     def write_arrays(path):
         with open(path, "wb") as file:  # a file object, so numpy does not append ".npz" to the name
@@ -111,14 +100,34 @@ def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
     return block
 
 
-def load_ablations(name: str) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
-    """The shipped curves: ``(study, variant) -> (evaluation steps, evaluation returns)``."""
+def train_runs(name: str, entry: dict, runs: dict[str, dict], checkpoint_dir: Path, jobs: int) -> dict:
+    """``run -> (series, seconds)`` of :func:`train_run`, ``jobs`` runs at a time, a line printed as each ends."""
+    checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    threads = entry.get("torch_threads", 1)
+    torch.set_num_threads(threads)  # what the hardware line reports: each run's threads
+    finished = {}
+    # spawned, not forked: each process starts its own torch, on the entry's threads as its own run
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=torch.set_num_threads, initargs=(threads,)) as pool:
+        futures = {pool.submit(train_run, entry, switches, checkpoint_dir / f"{name}-ablation-{run}.pt"): run
+                   for run, switches in runs.items()}
+        for future in as_completed(futures):  # the full budget's runs end minutes apart
+            run = futures[future]
+            finished[run] = future.result()
+            series, seconds = finished[run]
+            print(f"{name} {run}: evaluations {np.round(series['eval_return'][1], 1).tolist()}, {seconds:.0f} s",
+                  flush=True)
+    return {run: finished[run] for run in runs}
+
+
+def load_ablations(name: str) -> dict[tuple[str, str], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """The shipped runs: ``(study, variant) -> {metric: (steps, values)}``, the metrics of :data:`LOGGED`."""
     block = pretrained.entry_of(name)["ablations"]
     path = pretrained.FOLDER / block["file"]
     if not path.exists():
         raise FileNotFoundError(f"{path.name} is missing; reproduce it with `{block['command']}`")
     with np.load(path) as data:
-        curves = dict(zip(data["runs"].tolist(), data["curves"]))
-        steps = data["eval_steps"]
-    return {(study, variant): (steps, curves[run_name(switches)])
+        runs = {run: {metric: (data[f"{metric}_steps_{index}"], data[f"{metric}_{index}"]) for metric in LOGGED}
+                for index, run in enumerate(data["runs"].tolist())}
+    return {(study, variant): runs[run_name(switches)]
             for study, variants in block["studies"].items() for variant, switches in variants.items()}

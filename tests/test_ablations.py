@@ -36,20 +36,24 @@ def test_each_distinct_variant_trains_once_and_a_default_is_the_entry_s_own_run(
     assert block["wall_time_s"] > 0 and block["hardware"].endswith("2 run(s) at a time")
     assert pretrained.entry_of("tiny")["ablations"] == block  # written back to the registry
 
-    curves = ablations.load_ablations("tiny")
-    assert set(curves) == {(study, variant) for study, variants in STUDIES.items() for variant in variants}
-    steps, default = curves["twin Q", "TD3"]
+    runs = ablations.load_ablations("tiny")
+    assert set(runs) == {(study, variant) for study, variants in STUDIES.items() for variant in variants}
+    assert all(set(series) == set(ablations.LOGGED) for series in runs.values())
+    steps, default = runs["twin Q", "TD3"]["eval_return"]
     np.testing.assert_array_equal(steps, [100, 200])
-    np.testing.assert_array_equal(curves["policy delay", "d=2"][1], default)  # one run for both defaults
-    assert not np.array_equal(curves["twin Q", "single Q"][1], default)  # a switch changes the run
-    assert not np.array_equal(curves["policy delay", "d=1"][1], default)
+    np.testing.assert_array_equal(runs["policy delay", "d=2"]["eval_return"][1], default)  # one run, both defaults
+    assert not np.array_equal(runs["twin Q", "single Q"]["eval_return"][1], default)  # a switch changes the run
+    assert not np.array_equal(runs["policy delay", "d=1"]["eval_return"][1], default)
     # the default variant is the entry's own run, as notebook 05 takes it from its section 7
     own = pretrained._train_deep("tiny", tiny, pretrained.DEEP_BUILDERS["td3"], tmp_path / "own")
     np.testing.assert_allclose(own["curves"][0], default, rtol=1e-6)
+    np.testing.assert_allclose(own["episode_returns"], runs["twin Q", "TD3"]["episode_return"][1], rtol=1e-6)
 
     ablations.ablate("tiny", tmp_path / "runs", jobs=1)  # finished runs are read back, not trained again
-    for key, (again_steps, again) in ablations.load_ablations("tiny").items():
-        np.testing.assert_array_equal(again, curves[key][1])
+    for key, series in ablations.load_ablations("tiny").items():
+        for metric, (metric_steps, values) in series.items():
+            np.testing.assert_array_equal(metric_steps, runs[key][metric][0])
+            np.testing.assert_array_equal(values, runs[key][metric][1])
 
 
 def test_an_interrupted_run_resumes_where_it_stopped(tiny, tmp_path):
@@ -59,8 +63,9 @@ def test_an_interrupted_run_resumes_where_it_stopped(tiny, tmp_path):
     uninterrupted = ablations.train_run(whole, {"twin_q": False}, tmp_path / "a.pt")
     ablations.train_run(stopped, {"twin_q": False}, tmp_path / "b.pt")
     resumed = ablations.train_run(whole, {"twin_q": False}, tmp_path / "b.pt")
-    for one_piece, two_pieces in zip(uninterrupted[:2], resumed[:2]):
-        np.testing.assert_array_equal(one_piece, two_pieces)
+    for metric in ablations.LOGGED:
+        for one_piece, two_pieces in zip(uninterrupted[0][metric], resumed[0][metric]):
+            np.testing.assert_array_equal(one_piece, two_pieces)
 
 
 def test_an_unknown_switch_is_named_with_the_known_ones():
@@ -79,6 +84,7 @@ def test_every_registry_ablation_block_names_known_switches_and_loads_or_says_ho
                 ablations.load_ablations(name)
             continue
         assert block["wall_time_s"] > 0 and block["hardware"]
-        for steps, returns in ablations.load_ablations(name).values():
+        for series in ablations.load_ablations(name).values():
+            steps, returns = series["eval_return"]
             assert steps[-1] == block["steps"] and (steps % block["eval_every"] == 0).all()
-            assert returns.shape == steps.shape
+            assert returns.shape == steps.shape and series["episode_return"][0][-1] <= block["steps"]
