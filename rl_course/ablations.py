@@ -25,7 +25,6 @@ import numpy as np
 import torch
 
 from rl_course import pretrained, td3
-from rl_course.checkpoints import atomic_write
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
 HYPERPARAMETER_SWITCHES = ("update_freq", "noise_sigma", "saturation_penalty")
@@ -87,13 +86,8 @@ def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
     for index, run in enumerate(runs):  # the series differ in length (episodes): one pair of arrays each
         for metric, (steps, values) in finished[run][0].items():
             arrays[f"{metric}_steps_{index}"], arrays[f"{metric}_{index}"] = steps, values.astype(np.float32)
-
-    def write_arrays(path):
-        with open(path, "wb") as file:  # a file object, so numpy does not append ".npz" to the name
-            np.savez_compressed(file, **arrays)
-
     block = entry["ablations"]
-    atomic_write(pretrained.FOLDER / block["file"], write_arrays)
+    pretrained.write_arrays(pretrained.FOLDER / block["file"], arrays)
     block["wall_time_s"] = round(float(arrays["seconds"].sum()), 1)
     block["hardware"] = f"{pretrained.hardware()}, {min(jobs, len(runs))} run(s) at a time"
     pretrained.write_entry(name, entry)

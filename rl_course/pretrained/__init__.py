@@ -220,14 +220,17 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
         # a resumed run's time is the sum over its sessions, as its checkpoints counted it
         entry["wall_time_s"] = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()), 1)
     entry["hardware"] = hardware()
-
-    def write_arrays(path):
-        with open(path, "wb") as file:  # a file object, so numpy does not append ".npz" to the name
-            np.savez_compressed(file, **arrays)
-
-    atomic_write(FOLDER / entry["file"], write_arrays)
+    write_arrays(FOLDER / entry["file"], arrays)
     write_entry(name, entry)
     return entry
+
+
+def write_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """``arrays`` into the ``.npz`` file ``path``, compressed, atomically."""
+    def write(temporary):
+        with open(temporary, "wb") as file:  # a file object, so numpy does not append ".npz" to the name
+            np.savez_compressed(file, **arrays)
+    atomic_write(path, write)
 
 
 def write_entry(name: str, entry: dict) -> None:
