@@ -117,10 +117,7 @@ def train_runs(name: str, entry: dict, runs: dict[str, dict], checkpoint_dir: Pa
 def load_ablations(name: str) -> dict[tuple[str, str], dict[str, tuple[np.ndarray, np.ndarray]]]:
     """The shipped runs: ``(study, variant) -> {metric: (steps, values)}``, the metrics of :data:`LOGGED`."""
     block = pretrained.entry_of(name)["ablations"]
-    path = pretrained.FOLDER / block["file"]
-    if not path.exists():
-        raise FileNotFoundError(f"{path.name} is missing; reproduce it with `{block['command']}`")
-    with np.load(path) as data:
+    with np.load(pretrained.shipped_file(block["file"], block["command"])) as data:
         runs = {run: {metric: (data[f"{metric}_steps_{index}"], data[f"{metric}_{index}"]) for metric in LOGGED}
                 for index, run in enumerate(data["runs"].tolist())}
     return {(study, variant): runs[run_name(switches)]

@@ -106,12 +106,17 @@ def entry_of(name: str) -> dict:
 
 def load(name: str) -> Pretrained:
     entry = entry_of(name)
-    path = FOLDER / entry["file"]
-    if not path.exists():
-        raise FileNotFoundError(f"{path.name} is missing; reproduce it with `{entry['command']}`")
-    with np.load(path) as data:
+    with np.load(shipped_file(entry["file"], entry["command"])) as data:
         arrays = {key: data[key] for key in data.files}
     return Pretrained(name, entry, arrays)
+
+
+def shipped_file(file: str, command: str) -> Path:
+    """The path of a file shipped beside the registry; missing, an error names the command that writes it."""
+    path = FOLDER / file
+    if not path.exists():
+        raise FileNotFoundError(f"{path.name} is missing; reproduce it with `{command}`")
+    return path
 
 
 def evaluate_pretrained(name: str, episodes: int, seed: int = DEFAULT_EVALUATION_SEED) -> Evaluation:
