@@ -59,6 +59,42 @@ def make_atari(env_id: str = "ALE/Pong-v5", stack_size: int | None = None, **mak
     return gym.wrappers.FrameStackObservation(env, stack_size) if stack_size else env
 
 
+
+def noop_starts(env: gym.Env, seeds: Sequence[int]) -> list[int]:
+    """How many no-op actions ``AtariPreprocessing`` plays when ``env`` is reset with each seed.
+
+    Without sticky actions the emulator is deterministic, so for a greedy agent this count
+    (1 to 30) is all that tells one game from another: seeds that draw the same count are
+    the same game. Counts the emulator's steps during each reset; ``env`` is left as it was.
+    """
+    if not any(isinstance(layer, gym.wrappers.AtariPreprocessing) for layer in _layers(env)):
+        raise ValueError("noop_starts needs an env built by make_atari: this one has no AtariPreprocessing")
+    emulator, steps = env.unwrapped, []
+    emulator_step = emulator.step
+
+    def counted_step(action):
+        steps.append(action)
+        return emulator_step(action)
+
+    counts = []
+    emulator.step = counted_step  # an instance attribute: the class's step is untouched
+    try:
+        for seed in seeds:
+            steps.clear()
+            env.reset(seed=seed)
+            counts.append(len(steps))
+    finally:
+        del emulator.step
+    return counts
+
+
+def _layers(env: gym.Env):
+    """``env`` and every wrapper under it, outermost first."""
+    while isinstance(env, gym.Wrapper):
+        yield env
+        env = env.env
+    yield env
+
 class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """CarRacing's 96x96 RGB frames -> 64x64 grayscale uint8, without the dashboard; optional action repeat.
 

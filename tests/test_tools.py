@@ -12,7 +12,14 @@ from gymnasium.utils.env_checker import check_env
 
 from rl_course import plotting, pretrained, tabular
 from rl_course.checkpoints import atomic_write
-from rl_course.envs import BrakeLimit, CarRacingPreprocessing, DiscretizeObservation, make_atari, make_carracing
+from rl_course.envs import (
+    BrakeLimit,
+    CarRacingPreprocessing,
+    DiscretizeObservation,
+    make_atari,
+    make_carracing,
+    noop_starts,
+)
 from rl_course.evaluation import evaluate
 from rl_course.video import embed_mp4, encode_mp4, record_episode
 from tests.conftest import ROOT
@@ -61,6 +68,20 @@ def test_atari_preprocessing_gives_84x84_grayscale_stacks():
     observation, _ = env.reset(seed=0)
     assert observation.shape == (4, 84, 84) and observation.dtype == np.uint8
     assert make_atari("ALE/Pong-v5").observation_space.shape == (84, 84)
+
+
+def test_noop_starts_count_the_no_ops_that_atari_preprocessing_draws():
+    env, seeds = make_atari("ALE/Pong-v5", stack_size=4), [10_000, 10_001, 10_002, 10_000]
+    counts = noop_starts(env, seeds)
+    raw = gym.make("ALE/Pong-v5", frameskip=1)
+    drawn = []
+    for seed in seeds:  # the wrapper's own draw: after the emulator's seeded reset, from its generator
+        raw.reset(seed=seed)
+        drawn.append(int(raw.unwrapped.np_random.integers(1, 31)))
+    assert counts == drawn and counts[0] == counts[3]
+    assert "step" not in vars(env.unwrapped), "noop_starts must leave the emulator as it was"
+    with pytest.raises(ValueError, match="make_atari"):
+        noop_starts(gym.make("CartPole-v1"), [0])
 
 
 @pytest.mark.parametrize("edges, message", [
