@@ -67,8 +67,10 @@ def noop_starts(env: gym.Env, seeds: Sequence[int]) -> list[int]:
     (1 to 30) is all that tells one game from another: seeds that draw the same count are
     the same game. Counts the emulator's steps during each reset; ``env`` is left as it was.
     """
-    if not any(isinstance(layer, gym.wrappers.AtariPreprocessing) for layer in _layers(env)):
-        raise ValueError("noop_starts needs an env built by make_atari: this one has no AtariPreprocessing")
+    try:
+        env.get_wrapper_attr("noop_max")  # an attribute of AtariPreprocessing, wherever it sits in the wrappers
+    except AttributeError:
+        raise ValueError("noop_starts needs an env built by make_atari: this one has no AtariPreprocessing") from None
     emulator, steps = env.unwrapped, []
     emulator_step = emulator.step
 
@@ -87,13 +89,6 @@ def noop_starts(env: gym.Env, seeds: Sequence[int]) -> list[int]:
         del emulator.step
     return counts
 
-
-def _layers(env: gym.Env):
-    """``env`` and every wrapper under it, outermost first."""
-    while isinstance(env, gym.Wrapper):
-        yield env
-        env = env.env
-    yield env
 
 class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """CarRacing's 96x96 RGB frames -> 64x64 grayscale uint8, without the dashboard; optional action repeat.
