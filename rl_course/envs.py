@@ -59,7 +59,6 @@ def make_atari(env_id: str = "ALE/Pong-v5", stack_size: int | None = None, **mak
     return gym.wrappers.FrameStackObservation(env, stack_size) if stack_size else env
 
 
-
 def noop_starts(env: gym.Env, seeds: Sequence[int]) -> list[int]:
     """How many no-op actions ``AtariPreprocessing`` plays when ``env`` is reset with each seed.
 
