@@ -105,8 +105,8 @@ class Agent(ABC):
     # ------------------------------------------------------------- the loop
     def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, eval_every: int = 0,
               eval_seeds: Sequence[int] = (), eval_env: gym.Env | None = None, checkpoint_path: str | Path | None = None,
-              checkpoint_every: int = 0, best_weights_path: str | Path | None = None,
-              best_weights_names: Sequence[str] | None = None, progress: bool = True) -> MetricsLog:
+              checkpoint_every: int = 0, snapshot_dir: str | Path | None = None,
+              snapshot_names: Sequence[str] | None = None, progress: bool = True) -> MetricsLog:
         """Train until ``total_steps`` environment steps (counting those of earlier, resumed runs).
 
         The first ``warmup_steps`` actions are uniformly random; afterwards a
@@ -116,22 +116,17 @@ class Agent(ABC):
         is written at the first episode end after every ``checkpoint_every``
         steps: resuming from it continues exactly as this run goes on. At the
         end, an episode still in progress counts as truncated, and a last
-        checkpoint is written. With ``best_weights_path``, the weights of
-        ``best_weights_names`` are saved there whenever an evaluation beats
-        every earlier one on as many episodes (of this run, resumed or not): the policy before a
-        late collapse is kept, and the evaluation seeds must then differ from
-        those of the final test, or the choice would flatter it.
+        checkpoint is written. With ``snapshot_dir``, the weights of
+        ``snapshot_names`` (default: every network) are saved there after every
+        evaluation, as ``step{N}.pt``: which of them to keep (the policy before
+        a late collapse, say) is chosen afterwards, from the evaluations, as
+        :mod:`rl_course.pretrained` does.
         """
         if eval_every and (not eval_seeds or eval_env is None):
             raise ValueError("eval_every needs eval_seeds and an eval_env (a separate copy of the environment: "
                              "evaluating on the training env would cut its episode short)")
         bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step",
                    mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
-        # the best of the earlier evaluations on as many episodes: a resumed run that evaluates on more
-        # courses (a stricter test) starts its choice afresh rather than compete with luckier small samples
-        sizes = dict(self.metrics.history.get("eval_episodes", []))
-        best_return = max((value for step, value in self.metrics.history.get("eval_return", [])
-                           if sizes.get(step) == len(eval_seeds)), default=-np.inf)
         observation, _ = self.env.reset(seed=self.seed + self.episode)
         episode_return, episode_length, last_checkpoint = 0.0, 0, self.total_time_step
         started = time.perf_counter()
@@ -157,9 +152,8 @@ class Agent(ABC):
                 result = self.evaluate(eval_seeds, eval_env)
                 self.metrics.log(self.total_time_step, eval_return=result.mean, eval_episodes=len(eval_seeds),
                                  train_seconds=self.train_seconds)
-                if best_weights_path and result.mean > best_return:
-                    best_return = result.mean
-                    self.save(best_weights_path, best_weights_names)
+                if snapshot_dir is not None:
+                    self.save(Path(snapshot_dir) / f"step{self.total_time_step}.pt", snapshot_names)
                 started = time.perf_counter()
                 self.eval_seconds += started - evaluation_started
             if terminated or truncated:

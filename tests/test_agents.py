@@ -1,7 +1,6 @@
 """Agents: the loop runs, checkpoints resume the run exactly, weights load back into the right network."""
 
 import shutil
-from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -78,18 +77,24 @@ def test_a_resumed_run_continues_exactly_like_the_uninterrupted_one(tmp_path):
     assert np.array_equal(uninterrupted.replay_buffer.observations, resumed.replay_buffer.observations)
 
 
-def test_the_best_weights_are_chosen_among_evaluations_on_as_many_episodes(tmp_path, monkeypatch):
-    """A run resumed with a larger evaluation chooses afresh: a lucky 2-course mean must not beat it."""
+def test_a_snapshot_of_the_weights_is_saved_at_every_evaluation(tmp_path):
     agent = make_dqn()
-    means = iter([90.0, 100.0, 40.0, 60.0, 50.0])  # the evaluations' means, in order
-    monkeypatch.setattr(agent, "evaluate", lambda seeds, env: SimpleNamespace(mean=next(means)))
-    saved_at = []
-    monkeypatch.setattr(agent, "save", lambda path, names: saved_at.append(agent.total_time_step))
-    run = dict(eval_every=100, eval_env=agent.env, best_weights_path=tmp_path / "best.pt", progress=False)
-    agent.train(200, warmup_steps=50, eval_seeds=range(2), **run)
-    agent.train(500, warmup_steps=50, eval_seeds=range(20), **run)
-    assert saved_at == [100, 200, 300, 400]  # 40 on 20 courses is the new best, though below 100 on 2
-    assert agent.metrics.series("eval_episodes")[1].tolist() == [2, 2, 20, 20, 20]
+    weights_at = {}
+    evaluate = agent.evaluate
+
+    def evaluate_and_remember(seeds, env):  # the weights the evaluation played
+        weights_at[agent.total_time_step] = {k: v.clone() for k, v in agent.q_net.state_dict().items()}
+        return evaluate(seeds, env)
+    agent.evaluate = evaluate_and_remember
+    agent.train(300, warmup_steps=50, eval_every=100, eval_seeds=[0], eval_env=gym.make("CartPole-v1"),
+                snapshot_dir=tmp_path / "snapshots", snapshot_names=["q_net"], progress=False)
+    assert sorted(path.name for path in (tmp_path / "snapshots").iterdir()) == ["step100.pt", "step200.pt", "step300.pt"]
+    for step, weights in weights_at.items():
+        saved = torch.load(tmp_path / "snapshots" / f"step{step}.pt", weights_only=True)["networks"]
+        assert list(saved) == ["q_net"]
+        for name, tensor in weights.items():
+            assert torch.equal(saved["q_net"][name], tensor), f"step {step}: {name}"
+    assert not torch.equal(weights_at[100]["0.weight"], weights_at[300]["0.weight"])  # it learned in between
 
 
 def test_a_checkpoint_of_another_agent_is_refused(tmp_path):

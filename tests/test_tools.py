@@ -21,6 +21,8 @@ from rl_course.envs import (
     noop_starts,
 )
 from rl_course.evaluation import evaluate
+from rl_course.metrics import MetricsLog
+from rl_course.networks import QNetwork
 from rl_course.video import embed_mp4, encode_mp4, record_episode
 from tests.conftest import ROOT
 
@@ -264,6 +266,52 @@ def test_a_long_run_resumes_from_its_checkpoint_and_ships_its_best_evaluation(tm
     for key in ("curves", "eval_steps", "episode_steps", "episode_returns"):
         np.testing.assert_array_equal(resumed[key], uninterrupted[key])
     best = int(np.argmax(uninterrupted["curves"][0]))
+    assert resumed["shipped_step"] == uninterrupted["eval_steps"][best]
     shipped = pretrained.Pretrained("tiny", entry, resumed)
     episode = evaluate(shipped.make_env(), shipped.policy(), [entry["eval_seed"]])
     assert episode.mean == pytest.approx(uninterrupted["curves"][0, best], abs=1e-4)  # the best one was kept
+
+
+def screened_run(tmp_path, means_and_episodes):
+    """A run's evaluation log, one ``(mean, episodes)`` per 100 steps, and a folder for its snapshots."""
+    metrics = MetricsLog()
+    for i, (mean, episodes) in enumerate(means_and_episodes, start=1):
+        metrics.log(100 * i, eval_return=mean, eval_episodes=episodes)
+    snapshots = tmp_path / "snapshots"
+    snapshots.mkdir()
+    return metrics, snapshots
+
+
+def test_the_best_evaluations_are_ranked_among_those_on_as_many_episodes(tmp_path):
+    """A run resumed with a larger evaluation chooses afresh: a lucky 2-game mean must not beat it."""
+    metrics, _ = screened_run(tmp_path, [(90, 2), (100, 2), (40, 20), (60, 20), (60, 20), (50, 20)])
+    assert pretrained.best_evaluations(metrics, 20, 3) == [400, 500, 600]  # a tie: the earlier first
+    assert pretrained.best_evaluations(metrics, 2, 5) == [200, 100]
+
+
+def test_finalists_meet_again_on_the_validation_games_and_the_best_there_is_shipped(tmp_path):
+    """The screening's best is a lucky untrained network; the validation games find the trained one."""
+    entry = dict(pretrained.entry_of("cartpole-dqn"), keep="best", eval_episodes=1)
+    trained = torch.load(pretrained.FOLDER / entry["weights"], weights_only=True)
+    untrained = {"networks": {"q_net": QNetwork(**entry["network"]).state_dict()}}
+    metrics, snapshots = screened_run(tmp_path, [(10, 1), (480, 1), (450, 1)])
+    for step, weights in ((100, untrained), (200, untrained), (300, trained)):
+        torch.save(weights, snapshots / f"step{step}.pt")
+    env = pretrained.make_env(entry)
+
+    assert pretrained.choose_snapshot("tiny", entry, metrics, snapshots, env) == {"shipped_step": 200}
+    finals = dict(entry, finalists=2, validation_seeds=[7, 8, 9])
+    choice = pretrained.choose_snapshot("tiny", finals, metrics, snapshots, env)
+    assert choice["shipped_step"] == 300 and choice["finalist_steps"] == [200, 300]
+    assert choice["finalist_validation"][0] < 100 < choice["finalist_validation"][1] and choice["validation_seconds"] > 0
+
+    (snapshots / "step300.pt").unlink()
+    with pytest.raises(FileNotFoundError, match=r"steps \[300\] are not in .*remove its checkpoint"):
+        pretrained.choose_snapshot("tiny", finals, metrics, snapshots, env)
+
+
+def test_finalists_without_validation_games_are_refused_before_training(tmp_path):
+    for broken in ({"finalists": 3}, {"validation_seeds": [1, 2]}, {"keep": "final", "finalists": 3, "validation_seeds": [1]}):
+        entry = dict(tiny_td3_entry(), **broken)
+        with pytest.raises(ValueError, match='"finalists" and "validation_seeds" go together'):
+            pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path)

@@ -29,6 +29,7 @@ from rl_course import ddpg, dqn, tabular, td3
 from rl_course.checkpoints import atomic_write
 from rl_course.envs import make_atari, make_bipedal, make_carracing
 from rl_course.evaluation import Evaluation, evaluate
+from rl_course.metrics import MetricsLog
 from rl_course.networks import Actor, NatureCNN, PixelActor, QNetwork
 
 FOLDER = Path(__file__).resolve().parent
@@ -66,31 +67,39 @@ class Pretrained:
         """``observation -> action`` for evaluation: greedy on the shipped Q-table or Q-network, or the actor."""
         if self.entry["algorithm"] == "q_learning":
             return tabular.greedy_policy(self.arrays["q_table"])
-        network = self.network()
-        if self.entry["algorithm"] in ("ddpg", "td3"):
-            return td3.deterministic_policy(network)
-
-        def greedy(observation):
-            with torch.no_grad():
-                return int(network(torch.as_tensor(observation).unsqueeze(0)).argmax(dim=1).item())
-        return greedy
+        return network_policy(self.entry, self.network())
 
     def network(self) -> torch.nn.Module:
         """The shipped policy network (Q-network or actor) of a deep entry, in evaluation mode."""
-        cls = NETWORKS[self.entry["network_class"]]
-        network = cls(**self.entry["network"])
-        saved = torch.load(FOLDER / self.entry["weights"], map_location="cpu", weights_only=True)
-        try:
-            network.load_state_dict(saved["networks"][self.entry["policy_network"]])
-        except RuntimeError as error:  # torch names the missing, unexpected and mis-sized keys
-            raise ValueError(f"{self.name}: {self.entry['weights']} does not fit the registry's network "
-                             f"{self.entry['network']}:\n{error}") from None
-        return network.eval()
+        return policy_network(self.name, self.entry, FOLDER / self.entry["weights"])
 
     @property
     def curves(self) -> np.ndarray:
         """Tabular: per-episode returns ``(n_seeds, n_episodes)``; deep: evaluation returns ``(n_seeds, n_evals)``."""
         return self.arrays["curves"]
+
+
+def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
+    """The policy network of deep entry ``name`` with the weights saved at ``path``, in evaluation mode."""
+    network = NETWORKS[entry["network_class"]](**entry["network"])
+    saved = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        network.load_state_dict(saved["networks"][entry["policy_network"]])
+    except RuntimeError as error:  # torch names the missing, unexpected and mis-sized keys
+        raise ValueError(f"{name}: {path.name} does not fit the registry's network "
+                         f"{entry['network']}:\n{error}") from None
+    return network.eval()
+
+
+def network_policy(entry: dict, network: torch.nn.Module):
+    """``observation -> action``: the actor of a DDPG or TD3 entry, greedy on a DQN entry's Q-network."""
+    if entry["algorithm"] in ("ddpg", "td3"):
+        return td3.deterministic_policy(network)
+
+    def greedy(observation):
+        with torch.no_grad():
+            return int(network(torch.as_tensor(observation).unsqueeze(0)).argmax(dim=1).item())
+    return greedy
 
 
 def registry() -> dict:
@@ -150,16 +159,19 @@ def _train_q_learning(entry: dict) -> dict:
 def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> dict:
     """Train every seed; ship the first seed's policy network (the seed is fixed in advance, not picked).
 
-    The shipped weights are the final ones, or with ``"keep": "best"`` those of the
-    best periodic evaluation (on seeds from ``eval_seed``, apart from the test's).
-    With ``checkpoint_every`` and a ``checkpoint_dir``, each seed's run is
-    checkpointed there and a rerun resumes it where it stopped.
+    The shipped weights are the final ones, or with ``"keep": "best"`` those
+    chosen by :func:`choose_snapshot` among the run's periodic evaluations (on
+    seeds from ``eval_seed``, apart from the test's). With ``checkpoint_every``
+    and a ``checkpoint_dir``, each seed's run is checkpointed there and a rerun
+    resumes it where it stopped.
     """
     h, steps = entry["hyperparameters"], entry["steps"]
     eval_seed = entry.get("eval_seed", DEFAULT_EVALUATION_SEED)
     keep_best = entry.get("keep", "final") == "best"
     if keep_best and checkpoint_dir is None:
-        raise ValueError(f"{name} ships its best evaluation: give a checkpoint_dir to keep it in while training")
+        raise ValueError(f"{name} ships its best evaluation: give a checkpoint_dir to keep its snapshots in while training")
+    if ("finalists" in entry) != ("validation_seeds" in entry) or ("finalists" in entry and not keep_best):
+        raise ValueError(f"{name}: \"finalists\" and \"validation_seeds\" go together, with \"keep\": \"best\"")
     arrays = {"curves": [], "train_seconds": [], "eval_seconds": []}
     for seed in entry["seeds"]:
         # training may use a custom reward (train_env_kwargs); evaluation always scores the task's own
@@ -172,24 +184,67 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
                 agent.load_checkpoint(checkpoint)
                 print(f"{name} seed {seed}: resumed from {checkpoint} at step {agent.total_time_step:,}", flush=True)
         shipped = seed == entry["seeds"][0]
-        best = checkpoint_dir / f"{name}-seed{seed}-best.pt" if shipped and keep_best else None
+        snapshots = checkpoint_dir / f"{name}-seed{seed}-snapshots" if shipped and keep_best else None
         metrics = agent.train(steps, warmup_steps=h["warmup_steps"], update_every=h["update_every"],
                               eval_every=entry["eval_every"], eval_seeds=range(eval_seed, eval_seed + entry["eval_episodes"]),
                               eval_env=eval_env, checkpoint_path=checkpoint, checkpoint_every=entry.get("checkpoint_every", 0),
-                              best_weights_path=best,
-                              best_weights_names=[entry["policy_network"]], progress=checkpoint is not None)
+                              snapshot_dir=snapshots, snapshot_names=[entry["policy_network"]],
+                              progress=checkpoint is not None)
         eval_steps, returns = metrics.series("eval_return")
         arrays["curves"].append(returns)
         arrays["train_seconds"].append(agent.train_seconds)
         arrays["eval_seconds"].append(agent.eval_seconds)
         if shipped:  # the package gets the weights only when the run is complete
             if keep_best:
-                atomic_write(FOLDER / entry["weights"], lambda path: shutil.copyfile(best, path))
+                choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
+                chosen = snapshots / f"step{choice['shipped_step']}.pt"
+                atomic_write(FOLDER / entry["weights"], lambda path: shutil.copyfile(chosen, path))
+                arrays.update(choice)
             else:
                 agent.save(FOLDER / entry["weights"], names=[entry["policy_network"]])
             arrays["episode_steps"], arrays["episode_returns"] = metrics.series("episode_return")
     arrays = {key: np.asarray(value, dtype=np.float32 if key == "curves" else None) for key, value in arrays.items()}
     return {**arrays, "eval_steps": eval_steps}
+
+
+def best_evaluations(metrics: MetricsLog, episodes: int, count: int) -> list[int]:
+    """The steps of the ``count`` best evaluations on ``episodes`` episodes, best first, the earlier of a tie first.
+
+    Only evaluations on as many episodes compete: a run resumed with a larger
+    evaluation (a stricter test) chooses among those, not against the luckier
+    means of fewer games.
+    """
+    steps, returns = metrics.series("eval_return")
+    _, sizes = metrics.series("eval_episodes")
+    ranked = sorted((-mean, int(step)) for step, mean, size in zip(steps, returns, sizes) if size == episodes)
+    return [step for _, step in ranked[:count]]
+
+
+def choose_snapshot(name: str, entry: dict, metrics: MetricsLog, snapshots: Path, env: gym.Env) -> dict:
+    """Which of a run's snapshots to ship: ``{"shipped_step": N}``, with the finalists' figures if any.
+
+    Without ``"finalists"``, the best evaluation's. With ``"finalists": k``, the
+    ``k`` best evaluations are each played again on the entry's
+    ``validation_seeds``, and the best of them there is shipped: a choice on a
+    few games flatters whichever weights were lucky on them, so the finalists
+    meet again on more games, none of which the test plays.
+    """
+    finalists = best_evaluations(metrics, entry["eval_episodes"], entry.get("finalists", 1))
+    missing = [step for step in finalists if not (snapshots / f"step{step}.pt").exists()]
+    if missing:
+        raise FileNotFoundError(f"{name}: the weights of the evaluations at steps {missing} are not in {snapshots}; "
+                                f"a run writes them from its start: remove its checkpoint and train it again")
+    if "validation_seeds" not in entry:
+        return {"shipped_step": finalists[0]}
+    started, means = time.perf_counter(), []
+    for step in finalists:
+        network = policy_network(name, entry, snapshots / f"step{step}.pt")
+        means.append(evaluate(env, network_policy(entry, network), entry["validation_seeds"]).mean)
+        print(f"{name}: finalist of step {step:,} scores {means[-1]:.2f} on {len(entry['validation_seeds'])} "
+              f"validation games", flush=True)
+    return {"shipped_step": finalists[int(np.argmax(means))],  # the first of a tie: the better screened
+            "finalist_steps": finalists, "finalist_validation": np.asarray(means, dtype=np.float32),
+            "validation_seconds": time.perf_counter() - started}
 
 
 def _build_ddpg(env, hyperparameters, steps, seed):
@@ -223,7 +278,8 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
         checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         arrays = _train_deep(name, entry, DEEP_BUILDERS[entry["algorithm"]], checkpoint_dir)
         # a resumed run's time is the sum over its sessions, as its checkpoints counted it
-        entry["wall_time_s"] = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()), 1)
+        entry["wall_time_s"] = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()
+                                           + arrays.get("validation_seconds", 0.0)), 1)
     entry["hardware"] = hardware()
     write_arrays(FOLDER / entry["file"], arrays)
     write_entry(name, entry)
