@@ -86,6 +86,15 @@ def test_noop_starts_count_the_no_ops_that_atari_preprocessing_draws():
         noop_starts(gym.make("CartPole-v1"), [0])
 
 
+def test_pong_s_validation_games_are_all_different_and_none_is_a_test_game():
+    entry = pretrained.entry_of("pong-dqn")
+    env = pretrained.make_env(entry)
+    validation = noop_starts(env, entry["validation_seeds"])
+    test = noop_starts(env, range(pretrained.DEFAULT_EVALUATION_SEED, pretrained.DEFAULT_EVALUATION_SEED + 10))
+    assert len(set(validation)) == len(validation) == 30 - len(set(test)), "every start the test does not play, once"
+    assert not set(validation) & set(test)
+
+
 @pytest.mark.parametrize("edges, message", [
     ([[0.0]] * 3, "one list of bin edges per observation dimension"),
     ([[0.0], [1.0, 0.0], [0.0], [0.0]], "dimension 1 must be a non-empty increasing list"),
