@@ -293,6 +293,7 @@ def test_finalists_meet_again_on_the_validation_games_and_the_best_there_is_ship
     """The screening's best is a lucky untrained network; the validation games find the trained one."""
     entry = dict(pretrained.entry_of("cartpole-dqn"), keep="best", eval_episodes=1)
     trained = torch.load(pretrained.FOLDER / entry["weights"], weights_only=True)
+    torch.manual_seed(0)  # an untrained network that balances the pole for 11 to 14 steps of these games
     untrained = {"networks": {"q_net": QNetwork(**entry["network"]).state_dict()}}
     metrics, snapshots = screened_run(tmp_path, [(10, 1), (480, 1), (450, 1)])
     for step, weights in ((100, untrained), (200, untrained), (300, trained)):
