@@ -161,6 +161,8 @@ class Agent(ABC):
                 bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}", refresh=False)
                 self.episode += 1
                 if checkpoint_path and checkpoint_every and self.total_time_step - last_checkpoint >= checkpoint_every:
+                    now = time.perf_counter()  # the checkpoint counts the time up to itself: a resumed run loses none
+                    self.train_seconds, started = self.train_seconds + now - started, now
                     self.save_checkpoint(checkpoint_path)
                     last_checkpoint = self.total_time_step
                 observation, _ = self.env.reset(seed=self.seed + self.episode)

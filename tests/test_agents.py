@@ -77,6 +77,22 @@ def test_a_resumed_run_continues_exactly_like_the_uninterrupted_one(tmp_path):
     assert np.array_equal(uninterrupted.replay_buffer.observations, resumed.replay_buffer.observations)
 
 
+def test_a_checkpoint_counts_the_training_time_up_to_itself(tmp_path, monkeypatch):
+    """Resumed from a checkpoint, a run's time must not lose the steps since its last evaluation."""
+    agent, clock = make_dqn(), [0.0]
+    step = agent.env.step
+
+    def step_one_second(action):  # a clock that advances one second per environment step
+        clock[0] += 1.0
+        return step(action)
+    agent.env.step = step_one_second
+    monkeypatch.setattr("rl_course.agents.time.perf_counter", lambda: clock[0])
+    counted = []  # (steps, seconds) as each checkpoint saw them
+    monkeypatch.setattr(agent, "save_checkpoint", lambda path: counted.append((agent.total_time_step, agent.train_seconds)))
+    agent.train(300, warmup_steps=50, checkpoint_path=tmp_path / "run.pt", checkpoint_every=100, progress=False)
+    assert len(counted) >= 3 and all(seconds == steps for steps, seconds in counted), counted
+
+
 def test_a_snapshot_of_the_weights_is_saved_at_every_evaluation(tmp_path):
     agent = make_dqn()
     weights_at = {}
