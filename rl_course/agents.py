@@ -147,8 +147,7 @@ class Agent(ABC):
                 if self.total_time_step % 100 == 0:
                     self.metrics.log(self.total_time_step, **losses)
             if eval_every and self.total_time_step % eval_every == 0:
-                evaluation_started = time.perf_counter()
-                self.train_seconds += evaluation_started - started
+                evaluation_started = self._count_training_since(started)
                 result = self.evaluate(eval_seeds, eval_env)
                 self.metrics.log(self.total_time_step, eval_return=result.mean, eval_episodes=len(eval_seeds),
                                  train_seconds=self.train_seconds)
@@ -161,13 +160,12 @@ class Agent(ABC):
                 bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}", refresh=False)
                 self.episode += 1
                 if checkpoint_path and checkpoint_every and self.total_time_step - last_checkpoint >= checkpoint_every:
-                    now = time.perf_counter()  # the checkpoint counts the time up to itself: a resumed run loses none
-                    self.train_seconds, started = self.train_seconds + now - started, now
+                    started = self._count_training_since(started)  # so a run resumed from it loses none
                     self.save_checkpoint(checkpoint_path)
                     last_checkpoint = self.total_time_step
                 observation, _ = self.env.reset(seed=self.seed + self.episode)
                 episode_return, episode_length = 0.0, 0
-        self.train_seconds += time.perf_counter() - started
+        self._count_training_since(started)
         bar.close()
         if episode_length:  # stopped mid-episode: it ends here, so the next run starts a fresh one
             self.replay_buffer.truncate_last_episode()
@@ -176,6 +174,12 @@ class Agent(ABC):
         if checkpoint_path:
             self.save_checkpoint(checkpoint_path)
         return self.metrics
+
+    def _count_training_since(self, started: float) -> float:
+        """Add the wall time since ``started`` (a ``time.perf_counter()``) to ``train_seconds``; return now."""
+        now = time.perf_counter()
+        self.train_seconds += now - started
+        return now
 
     def evaluate(self, seeds: Sequence[int], env: gym.Env | None = None) -> Evaluation:
         """The policy without exploration, one episode per seed (on ``env``, default the training env's copy).
