@@ -86,12 +86,11 @@ def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
     for index, run in enumerate(runs):  # the series differ in length (episodes): one pair of arrays each
         for metric, (steps, values) in finished[run][0].items():
             arrays[f"{metric}_steps_{index}"], arrays[f"{metric}_{index}"] = steps, values.astype(np.float32)
-    block = entry["ablations"]
-    pretrained.write_arrays(pretrained.FOLDER / block["file"], arrays)
-    block["wall_time_s"] = round(float(arrays["seconds"].sum()), 1)
-    block["hardware"] = f"{pretrained.hardware()}, {min(jobs, len(runs))} run(s) at a time"
-    pretrained.write_entry(name, entry)
-    return block
+    pretrained.write_arrays(pretrained.FOLDER / entry["ablations"]["file"], arrays)
+    written = pretrained.update_entry(name, lambda fresh: fresh["ablations"].update(
+        wall_time_s=round(float(arrays["seconds"].sum()), 1),
+        hardware=f"{pretrained.hardware()}, {min(jobs, len(runs))} run(s) at a time"))
+    return written["ablations"]
 
 
 def train_runs(name: str, entry: dict, runs: dict[str, dict], checkpoint_dir: Path, jobs: int) -> dict:

@@ -2,7 +2,7 @@
 
 A notebook subclasses a base agent and overrides only the algorithm:
 
-    decide_agent_actions(observation, exploring) -> action
+    decide_agent_actions(observation, exploring) -> action   the observation as a tensor on the agent's device
     update_behavior_network() -> {"loss": ...}      one gradient step from the replay buffer
     update_target_network()                         how the target networks follow (optional)
 
@@ -28,11 +28,13 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from rl_course.checkpoints import atomic_write
+from rl_course.checkpoints import DamagedFileError, atomic_write, read_torch_file
+from rl_course.devices import default_device
 from rl_course.evaluation import Evaluation, evaluate
 from rl_course.metrics import MetricsLog
+from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2  # 2: the exploration noise's state is saved too
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -67,10 +69,10 @@ def _from_saved(value):
 class Agent(ABC):
     """The loop around an algorithm. Subclasses fill ``self.networks`` and ``self.optimizers`` (name -> object)."""
 
-    def __init__(self, env: gym.Env, replay_buffer, seed: int, device: str | torch.device = "cpu",
+    def __init__(self, env: gym.Env, replay_buffer, seed: int, device: str | torch.device | None = None,
                  metrics: MetricsLog | None = None):
         self.env, self.replay_buffer, self.seed = env, replay_buffer, int(seed)
-        self.device = torch.device(device)
+        self.device = torch.device(device) if device is not None else default_device()
         self.metrics = metrics if metrics is not None else MetricsLog()
         self.rng = np.random.default_rng(seed)  # mini-batch sampling
         env.action_space.seed(seed)  # warm-up actions
@@ -84,7 +86,7 @@ class Agent(ABC):
     # ------------------------------------------------------------- the algorithm (override)
     @abstractmethod
     def decide_agent_actions(self, observation, exploring: bool):
-        """The action for one observation; ``exploring`` adds the exploration of training."""
+        """The action for one observation (a tensor on ``self.device``); ``exploring`` adds the exploration of training."""
 
     @abstractmethod
     def update_behavior_network(self) -> dict[str, float]:
@@ -93,9 +95,17 @@ class Agent(ABC):
     def update_target_network(self) -> None:
         """Move the target networks after a learning step; agents without targets keep this no-op."""
 
+    def begin_episode(self) -> None:
+        """Called at every episode start of training; agents whose exploration has a memory reset it here."""
+
     def random_generators(self) -> dict[str, np.random.Generator]:
         """Every generator a checkpoint must save; subclasses add theirs (e.g. exploration noise)."""
         return {"agent": self.rng, "action_space": self.env.action_space.np_random}
+
+    def on_device(self, observation) -> torch.Tensor:
+        """The environment's observation as a tensor on the agent's device, as ``decide_agent_actions`` gets it
+        (on the CPU it shares the array's memory; the replay buffer keeps the array itself)."""
+        return torch.as_tensor(observation, device=self.device)
 
     def update(self) -> dict[str, float]:
         metrics = self.update_behavior_network()
@@ -128,6 +138,7 @@ class Agent(ABC):
         bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step",
                    mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
         observation, _ = self.env.reset(seed=self.seed + self.episode)
+        self.begin_episode()
         episode_return, episode_length, last_checkpoint = 0.0, 0, self.total_time_step
         started = time.perf_counter()
         while self.total_time_step < total_steps:
@@ -135,7 +146,7 @@ class Agent(ABC):
                 action = self.env.action_space.sample()
             else:
                 with torch.no_grad():
-                    action = self.decide_agent_actions(observation, exploring=True)
+                    action = self.decide_agent_actions(self.on_device(observation), exploring=True)
             next_observation, reward, terminated, truncated, _ = self.env.step(action)
             self.replay_buffer.add(observation, action, reward, next_observation, terminated, truncated)
             observation = next_observation  # the step that is easy to forget
@@ -164,6 +175,7 @@ class Agent(ABC):
                     self.save_checkpoint(checkpoint_path)
                     last_checkpoint = self.total_time_step
                 observation, _ = self.env.reset(seed=self.seed + self.episode)
+                self.begin_episode()
                 episode_return, episode_length = 0.0, 0
         self._count_training_since(started)
         bar.close()
@@ -192,7 +204,7 @@ class Agent(ABC):
 
         def policy(observation):
             with torch.no_grad():
-                return self.decide_agent_actions(observation, exploring=False)
+                return self.decide_agent_actions(self.on_device(observation), exploring=False)
         generator_states = [(rng, rng.bit_generator.state) for rng in self.random_generators().values()]
         for network in self.networks.values():
             network.eval()
@@ -216,7 +228,9 @@ class Agent(ABC):
 
     def load(self, path: str | Path) -> None:
         """Load weights written by :meth:`save`: each network from the entry of its own name."""
-        saved = torch.load(path, map_location=self.device, weights_only=True)
+        saved = read_torch_file(path, self.device, "weights file", "save the weights again")
+        if not isinstance(saved.get("networks"), dict):
+            raise DamagedFileError(f"{path} holds no networks' weights; load a file written by Agent.save")
         self._load_networks(saved["networks"], str(path), require_all=False)
 
     def _load_networks(self, states: dict, where: str, require_all: bool) -> None:
@@ -231,37 +245,71 @@ class Agent(ABC):
                 raise ValueError(f"the weights of {name!r} in {where} do not fit this agent's {name!r} "
                                  f"(another architecture?):\n{error}") from None
 
-    def save_checkpoint(self, path: str | Path) -> None:
-        """Everything to resume: networks, optimisers, replay buffer, counters, metrics, every RNG state."""
-        state = {
+    def exploration_state(self) -> dict:
+        """What a checkpoint must keep of the exploration besides its random generators (an OU noise's x)."""
+        return {}
+
+    def load_exploration_state(self, state: dict) -> None:
+        """Restore what :meth:`exploration_state` returned."""
+
+    def resumable_state(self) -> dict:
+        """Everything to resume: networks, optimisers, replay buffer, counters, metrics, exploration, every RNG.
+
+        The values are the agent's own (not copies): write them out, or copy them, before training on.
+        """
+        return {
             "format": CHECKPOINT_FORMAT, "agent": type(self).__name__,
             "networks": {n: m.state_dict() for n, m in self.networks.items()},
             "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
-            "replay_buffer": _to_saveable(self.replay_buffer.state_dict()),
+            "replay_buffer": self.replay_buffer.state_dict(),
             "counters": {"total_time_step": self.total_time_step, "episode": self.episode,
                          "train_seconds": self.train_seconds, "eval_seconds": self.eval_seconds},
             "metrics": {name: list(rows) for name, rows in self.metrics.history.items()},
+            "exploration": self.exploration_state(),
             "generators": {n: g.bit_generator.state for n, g in self.random_generators().items()},
-            "torch_rng": torch.get_rng_state(), "numpy_rng": _to_saveable(np.random.get_state(legacy=False)),
+            "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(legacy=False),
             "python_rng": random.getstate(),
         }
+
+    def save_checkpoint(self, path: str | Path) -> None:
+        """Write :meth:`resumable_state` to ``path``, atomically and durably."""
+        state = _to_saveable(self.resumable_state())
         atomic_write(Path(path), lambda temporary: torch.save(state, temporary))
 
     def load_checkpoint(self, path: str | Path) -> None:
-        """Restore a checkpoint of an agent built the same way; ``train`` then continues the run."""
-        state = torch.load(path, map_location=self.device, weights_only=True)
+        """Restore a checkpoint of an agent built the same way; ``train`` then continues the run.
+
+        A checkpoint that cannot be read, or does not fit this agent, raises with one line naming the
+        file, and leaves the agent as it was.
+        """
+        state = read_torch_file(path, self.device, "checkpoint", "delete it to start the run afresh")
         if state.get("format") != CHECKPOINT_FORMAT or state.get("agent") != type(self).__name__:
             raise ValueError(f"{path} is a checkpoint of {state.get('agent')!r} (format {state.get('format')}), "
-                             f"not of this {type(self).__name__}")
-        self._load_networks(state["networks"], str(path), require_all=True)
+                             f"not of this {type(self).__name__} (format {CHECKPOINT_FORMAT})")
+        missing = sorted(set(self.resumable_state()) - set(state))
+        if missing:
+            raise DamagedFileError(f"{path} lacks {', '.join(missing)}; delete it to start the run afresh")
+        before = copy.deepcopy({name: value for name, value in self.resumable_state().items() if name != "replay_buffer"})
+        before["replay_buffer"] = self.replay_buffer.state_dict()  # loading replaces its arrays, never writes into them
+        try:
+            self._restore(state, str(path))
+        except BaseException:
+            self._restore(before, "the state before loading")
+            raise
+
+    def _restore(self, state: dict, where: str) -> None:
+        self._load_networks(state["networks"], where, require_all=True)
+        unknown = sorted(set(state["optimizers"]) ^ set(self.optimizers))
+        if unknown:
+            raise KeyError(f"{where} holds optimisers {sorted(state['optimizers'])}; this agent has {sorted(self.optimizers)}")
         for name, optimizer_state in state["optimizers"].items():
             self.optimizers[name].load_state_dict(optimizer_state)
         self.replay_buffer.load_state_dict(_from_saved(state["replay_buffer"]))
         counters = state["counters"]
         self.total_time_step, self.episode = counters["total_time_step"], counters["episode"]
         self.train_seconds, self.eval_seconds = counters["train_seconds"], counters["eval_seconds"]
-        self.metrics.history.clear()
-        self.metrics.history.update({name: [tuple(row) for row in rows] for name, rows in state["metrics"].items()})
+        self.metrics.restore({name: [tuple(row) for row in rows] for name, rows in state["metrics"].items()})
+        self.load_exploration_state(_from_saved(state["exploration"]))
         for name, generator in self.random_generators().items():
             generator.bit_generator.state = state["generators"][name]
         torch.set_rng_state(state["torch_rng"])
@@ -302,7 +350,7 @@ class DQNBaseAgent(Agent):
     def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
                  lr: float = 1e-4, lr_at: Callable[[int], float] | None = None, batch_size: int = 32,
                  target_update_every: int = 1000, tau: float | None = None, max_grad_norm: float = 10.0,
-                 adam_eps: float = 1e-8, device="cpu", metrics: MetricsLog | None = None):
+                 adam_eps: float = 1e-8, device=None, metrics: MetricsLog | None = None):
         super().__init__(env, replay_buffer, seed, device, metrics)
         if tau is not None and not 0 < tau <= 1:
             raise ValueError(f"tau is the target's share of the online weights per step: in (0, 1], got {tau}")
@@ -323,7 +371,28 @@ class DQNBaseAgent(Agent):
 
 
 
-class DDPGBaseAgent(Agent):
+class DeterministicActorAgent(Agent):
+    """An actor that acts deterministically and explores by the noise ``self.noise`` adds (DDPG, TD3).
+
+    The noise's generator, its reset at each episode start and its state go into checkpoints with it.
+    """
+
+    noise: GaussianNoise | OrnsteinUhlenbeckNoise
+
+    def random_generators(self):
+        return {**super().random_generators(), "noise": self.noise.rng}
+
+    def begin_episode(self) -> None:
+        self.noise.reset()  # an OU process starts each episode at mu, not where the last one left it
+
+    def exploration_state(self) -> dict:
+        return self.noise.state_dict()
+
+    def load_exploration_state(self, state: dict) -> None:
+        self.noise.load_state_dict(state)
+
+
+class DDPGBaseAgent(DeterministicActorAgent):
     """DDPG's shape (Lillicrap et al. 2015): actor, critic, their targets, exploration noise.
 
     Subclasses move the targets by soft updates of rate ``tau`` in ``update_target_network``.
@@ -331,7 +400,7 @@ class DDPGBaseAgent(Agent):
 
     def __init__(self, env, replay_buffer, actor: nn.Module, critic: nn.Module, noise, seed: int, *,
                  gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 1e-4, lr_critic: float = 1e-3,
-                 batch_size: int = 256, device="cpu", metrics: MetricsLog | None = None):
+                 batch_size: int = 256, device=None, metrics: MetricsLog | None = None):
         super().__init__(env, replay_buffer, seed, device, metrics)
         self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
         self.actor, self.critic = actor.to(self.device), critic.to(self.device)
@@ -342,12 +411,10 @@ class DDPGBaseAgent(Agent):
                          "target_actor": self.target_actor, "target_critic": self.target_critic}
         self.optimizers = {"actor": self.actor_opt, "critic": self.critic_opt}
 
-    def random_generators(self):
-        return {**super().random_generators(), "noise": self.noise.rng}
 
 
 
-class TD3BaseAgent(Agent):
+class TD3BaseAgent(DeterministicActorAgent):
     """TD3's shape (Fujimoto et al. 2018), with the names of the course's TD3 lab.
 
     ``actor_net``, twin critics ``critic_net1`` / ``critic_net2``, a target of
@@ -361,7 +428,7 @@ class TD3BaseAgent(Agent):
     def __init__(self, env, replay_buffer, actor: nn.Module, critic1: nn.Module, critic2: nn.Module, noise,
                  seed: int, *, gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 3e-4,
                  lr_critic: float = 3e-4, batch_size: int = 256, update_freq: int = 2, target_noise: float = 0.2,
-                 noise_clip: float = 0.5, saturation_penalty: float = 0.0, device="cpu",
+                 noise_clip: float = 0.5, saturation_penalty: float = 0.0, device=None,
                  metrics: MetricsLog | None = None):
         if saturation_penalty < 0:
             raise ValueError(f"saturation_penalty is a weight on the actor's loss, at least 0; got {saturation_penalty}")
@@ -383,8 +450,6 @@ class TD3BaseAgent(Agent):
                          "target_critic_net2": self.target_critic_net2}
         self.optimizers = {"actor_opt": self.actor_opt, "critic_opt1": self.critic_opt1, "critic_opt2": self.critic_opt2}
 
-    def random_generators(self):
-        return {**super().random_generators(), "noise": self.noise.rng}
 
     def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, **kwargs) -> MetricsLog:
         if update_every != 1 and self.update_freq != 1:

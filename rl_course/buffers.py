@@ -15,6 +15,13 @@ import numpy as np
 import psutil
 import torch
 
+from rl_course.devices import default_device
+
+
+# rounds of redrawing a batch's unusable slots before sampling lists the usable ones: each try draws a
+# usable slot with probability (usable transitions) / (slots held), so needing more means almost none is
+MAX_REDRAWS = 100
+
 
 @dataclass(frozen=True)
 class Batch:
@@ -40,13 +47,17 @@ class Resumable:
         return {name: value for name, value in vars(self).items() if name != "device"}
 
     def load_state_dict(self, state: dict) -> None:
+        """Take ``state``'s arrays and counters, all or none: a state that does not fit changes nothing."""
         mine = self.state_dict()
+        unknown, missing = sorted(set(state) - set(mine)), sorted(set(mine) - set(state))
+        if unknown or missing:
+            raise KeyError(f"a {type(self).__name__} state has {sorted(mine)}; this one lacks {missing} "
+                           f"and has {unknown} besides")
         for name, value in state.items():
-            if name not in mine:
-                raise KeyError(f"unexpected entry {name!r} in a {type(self).__name__} state")
-            if isinstance(value, np.ndarray) and value.shape != mine[name].shape:
-                raise ValueError(f"{name}: this buffer has shape {mine[name].shape}, the state {value.shape}; "
+            if isinstance(mine[name], np.ndarray) and np.shape(value) != mine[name].shape:
+                raise ValueError(f"{name}: this buffer has shape {mine[name].shape}, the state {np.shape(value)}; "
                                  "build the buffer with the capacity and shapes of the saved one")
+        for name, value in state.items():
             setattr(self, name, value)
 
 
@@ -65,10 +76,10 @@ class ReplayBuffer(Resumable):
     """
 
     def __init__(self, capacity: int, observation_shape: tuple, action_shape: tuple = (),
-                 observation_dtype=np.float32, action_dtype=np.int64, device: str | torch.device = "cpu"):
+                 observation_dtype=np.float32, action_dtype=np.int64, device: str | torch.device | None = None):
         if capacity < 1:
             raise ValueError(f"capacity must be at least 1, got {capacity}")
-        self.capacity, self.device = int(capacity), torch.device(device)
+        self.capacity, self.device = int(capacity), torch.device(device or default_device())
         self.observation_shape, self.action_shape = tuple(observation_shape), tuple(action_shape)
         observation_bytes = np.dtype(observation_dtype).itemsize * int(np.prod(self.observation_shape))
         ensure_memory_for(2 * capacity * observation_bytes, f"a ReplayBuffer of {capacity:,} transitions")
@@ -165,12 +176,12 @@ class FrameReplayBuffer(Resumable):
     """
 
     def __init__(self, capacity: int, frame_shape: tuple = (84, 84), stack_size: int = 4, action_shape: tuple = (),
-                 action_dtype=np.int64, device: str | torch.device = "cpu", n_step: int = 1, gamma: float = 0.99):
+                 action_dtype=np.int64, device: str | torch.device | None = None, n_step: int = 1, gamma: float = 0.99):
         if capacity <= stack_size:
             raise ValueError(f"capacity must exceed the stack size {stack_size}, got {capacity}")
         if n_step < 1 or n_step >= capacity:
             raise ValueError(f"n_step is the number of rewards summed per sample: from 1 to capacity - 1, got {n_step}")
-        self.capacity, self.stack_size, self.device = int(capacity), int(stack_size), torch.device(device)
+        self.capacity, self.stack_size, self.device = int(capacity), int(stack_size), torch.device(device or default_device())
         self.n_step, self.gamma = int(n_step), float(gamma)
         self.frame_shape, self.action_shape = tuple(frame_shape), tuple(action_shape)
         ensure_memory_for(capacity * int(np.prod(self.frame_shape)), f"a FrameReplayBuffer of {capacity:,} frames")
@@ -237,15 +248,21 @@ class FrameReplayBuffer(Resumable):
         filled, oldest = min(self.frames_written, self.capacity), max(self.frames_written - self.capacity, 0)
         slots = np.empty(batch_size, dtype=np.int64)
         missing = np.arange(batch_size)
-        while len(missing):  # redraw the few slots that hold no transition or lost their first frames
+        for _ in range(MAX_REDRAWS):  # redraw the few slots that hold no transition or lost their first frames
+            if not len(missing):
+                break
             candidates = rng.integers(filled, size=len(missing))
-            absolute = self._absolute(candidates)
-            first_needed = np.maximum(absolute - self.stack_size, self.episode_start[candidates])
-            valid = self.has_transition[candidates] & (first_needed >= oldest)
-            if self.n_step > 1:
-                valid &= self._whole_window(absolute)
+            valid = self._sampleable(candidates, oldest)
             slots[missing[valid]] = candidates[valid]
             missing = missing[~valid]
+        if len(missing):  # almost nothing is sampleable: draw from the exact list of what is, or say why not
+            sampleable = np.flatnonzero(self._sampleable(np.arange(filled), oldest))
+            if not len(sampleable):
+                needs = (f"an n-step sample needs its {self.n_step} steps written, or its episode's end"
+                         if self.n_step > 1 else "a transition needs its frames still held")
+                raise ValueError(f"none of the {len(self)} transitions held can be sampled yet ({needs}); "
+                                 "add more transitions before sampling (a longer warm-up)")
+            slots[missing] = rng.choice(sampleable, size=len(missing))
         first, episode_start = self._absolute(slots), self.episode_start[slots]
         tensor = lambda array: torch.from_numpy(array).to(self.device)
         if self.n_step == 1:  # both stacks from one window of k + 1 frames
@@ -257,6 +274,15 @@ class FrameReplayBuffer(Resumable):
         next_observations = self._frames(stack_window(last, episode_start, self.stack_size))[:, 1:]
         return Batch(channels_last(observations), tensor(self.actions[slots]), tensor(rewards),
                      channels_last(next_observations), tensor(terminated), tensor(truncated))
+
+    def _sampleable(self, slots: np.ndarray, oldest: int) -> np.ndarray:
+        """Which ``slots`` hold a transition whose frames (and, n-step, whose whole window) are all held."""
+        absolute = self._absolute(slots)
+        first_needed = np.maximum(absolute - self.stack_size, self.episode_start[slots])
+        valid = self.has_transition[slots] & (first_needed >= oldest)
+        if self.n_step > 1:
+            valid &= self._whole_window(absolute)
+        return valid
 
     def _frames(self, window: np.ndarray) -> torch.Tensor:
         """The frames at absolute indices ``window`` ``(batch, m)``: ``(batch, m, height, width)`` on the device."""

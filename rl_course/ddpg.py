@@ -37,7 +37,7 @@ class DDPGAgent(DDPGBaseAgent):
 
     def decide_agent_actions(self, observation, exploring):
         with torch.no_grad():
-            action = self.actor(torch.as_tensor(observation, dtype=torch.float32).unsqueeze(0))[0].numpy()
+            action = self.actor(torch.as_tensor(observation, dtype=torch.float32).unsqueeze(0))[0].cpu().numpy()
         if exploring:
             action = action + self.noise.sample()
         return np.clip(action, self.env.action_space.low, self.env.action_space.high).astype(np.float32)
@@ -60,7 +60,7 @@ class DDPGAgent(DDPGBaseAgent):
         soft_update(self.target_critic, self.critic, self.tau)
 
 
-def build_ddpg_agent(env, hyperparameters: dict, seed: int, device="cpu", metrics=None) -> DDPGAgent:
+def build_ddpg_agent(env, hyperparameters: dict, seed: int, device=None, metrics=None) -> DDPGAgent:
     """A ``DDPGAgent`` for a vector-observation, box-action task, configured by a registry entry's hyperparameters.
 
     ``hyperparameters``: hidden, lr_actor, lr_critic, batch_size, buffer_size, gamma, tau,

@@ -87,7 +87,7 @@ class DQNAgent(DQNBaseAgent):
             hard_update(self.target_q_net, self.q_net)
 
 
-def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, device="cpu", metrics=None) -> DQNAgent:
+def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, device=None, metrics=None) -> DQNAgent:
     """A ``DQNAgent`` configured by a registry entry's hyperparameters.
 
     Vector observations get a ``QNetwork`` of ``hidden`` sizes and a ``ReplayBuffer``;

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rl_course.checkpoints import atomic_write
+
 
 class MetricsLog:
     """``log(step, episode_return=..., loss=...)`` appends one row per value.
@@ -48,6 +50,29 @@ class MetricsLog:
                 self._writer.add_scalar(name, value, int(step))
         if self._csv is not None:
             self._csv.flush()  # a crash loses no logged row
+
+    def restore(self, history: dict[str, list[tuple[int, float]]]) -> None:
+        """Replace every metric by ``history`` (a checkpoint's), and ``metrics.csv`` by exactly its rows.
+
+        A run resumed from a checkpoint logs again what came after it: the rows the stopped
+        session wrote past the checkpoint leave the file, so no row is there twice.
+        (TensorBoard's event files are only appended to; it shows the newest value of a step.)
+        """
+        self.history.clear()
+        self.history.update({name: list(rows) for name, rows in history.items()})
+        if self._csv is None:
+            return
+        self._csv.close()
+        rows = sorted(((step, name, value) for name, series in self.history.items() for step, value in series),
+                      key=lambda row: row[0])  # stable: within a step, the order the names were logged in
+
+        def write(path: Path) -> None:
+            with path.open("w", newline="") as file:
+                writer = csv.writer(file)
+                writer.writerow(["step", "name", "value"])
+                writer.writerows(rows)
+        atomic_write(self.folder / "metrics.csv", write)
+        self._csv = (self.folder / "metrics.csv").open("a", newline="")
 
     def series(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """``(steps, values)`` of one metric, in logging order."""

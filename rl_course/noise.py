@@ -13,10 +13,18 @@ class GaussianNoise:
         self.rng = np.random.default_rng(seed)
 
     def reset(self) -> None:
-        """Nothing to forget: each draw is independent (kept so both noises share one interface)."""
+        """Nothing to forget at an episode start: each draw is independent."""
 
     def sample(self) -> np.ndarray:
         return self.rng.normal(0.0, self.sigma)
+
+    def state_dict(self) -> dict:
+        """What a checkpoint keeps besides ``rng``: nothing, the noise has no memory."""
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        if state:
+            raise ValueError(f"a GaussianNoise has no state to load; got {sorted(state)} (a checkpoint of OU noise?)")
 
 
 class OrnsteinUhlenbeckNoise:
@@ -24,7 +32,8 @@ class OrnsteinUhlenbeckNoise:
 
     x <- x + theta (mu - x) dt + sigma sqrt(dt) N(0, 1) (:func:`ou_step`): a random walk pulled back
     to ``mu``, so consecutive actions push in the same direction (momentum for
-    physical systems). ``reset()`` at each episode start returns x to ``mu``.
+    physical systems). The agents call ``reset()`` at each episode start, which returns x to ``mu``;
+    x is part of a checkpoint (``state_dict``), so a resumed run draws the same noise.
     """
 
     def __init__(self, action_dim: int, sigma: float = 0.2, theta: float = 0.15, dt: float = 1e-2,
@@ -39,6 +48,17 @@ class OrnsteinUhlenbeckNoise:
     def sample(self) -> np.ndarray:
         self.state = ou_step(self.state, self.theta, self.mu, self.sigma, self.dt, self.rng)
         return self.state.copy()
+
+    def state_dict(self) -> dict:
+        """What a checkpoint keeps besides ``rng``: x, ``(action_dim,)``."""
+        return {"x": self.state.copy()}
+
+    def load_state_dict(self, state: dict) -> None:
+        x = np.asarray(state.get("x"), dtype=np.float64)
+        if set(state) != {"x"} or x.shape != (self.action_dim,):
+            raise ValueError(f"an OrnsteinUhlenbeckNoise state is {{'x': array of shape ({self.action_dim},)}}; "
+                             f"got {sorted(state)} (a checkpoint of another noise?)")
+        self.state = x.copy()
 
 
 def ou_step(state: np.ndarray, theta: float, mu: float, sigma: float, dt: float,

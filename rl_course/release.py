@@ -18,6 +18,7 @@ beside the notebooks (``rl_course.student_package``).
 from __future__ import annotations
 
 import argparse
+import ast
 import copy
 import re
 from pathlib import Path
@@ -84,6 +85,12 @@ def student_source(source: str, where: str) -> str:
 
 def is_todo_cell(cell) -> bool:
     return cell.cell_type == "code" and MARKERS["SOLUTION"][0] in cell.source
+
+
+def todo_definitions(notebook) -> list[str]:
+    """The names of the functions and classes that the notebook's TODO cells define, in order."""
+    return [node.name for cell in notebook.cells if is_todo_cell(cell) for node in ast.parse(cell.source).body
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef))]
 
 
 def student_notebook(notebook, name: str):

@@ -42,14 +42,8 @@ that notebook in the workbook folder (see `rl_course/lessons.py`).
 
 def lesson_names(notebooks: list[Path]) -> dict[str, str]:
     """``{name: notebook stem}`` for every function and class that a TODO cell defines."""
-    lessons = {}
-    for path in notebooks:
-        for cell in nbformat.read(path, as_version=4).cells:
-            if release.is_todo_cell(cell):
-                for node in ast.parse(cell.source).body:
-                    if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
-                        lessons[node.name] = path.stem
-    return lessons
+    return {name: path.stem for path in notebooks
+            for name in release.todo_definitions(nbformat.read(path, as_version=4))}
 
 
 def without_solutions(source: str, lessons: dict[str, str]) -> str:

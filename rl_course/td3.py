@@ -50,7 +50,7 @@ def exploration_action(actor: nn.Module, observation: np.ndarray, noise, low: np
                        high: np.ndarray) -> np.ndarray:
     """mu(s) plus exploration noise, clipped to [low, high]: ``obs_shape`` -> ``(action_dim,)`` float32."""
     with torch.no_grad():
-        action = actor(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
+        action = actor(torch.as_tensor(observation).unsqueeze(0))[0].cpu().numpy()
     return np.clip(action + noise.sample(), low, high).astype(np.float32)
 
 
@@ -89,9 +89,11 @@ def vector_networks(obs_dim, action_low, action_high, hidden):
 
 def deterministic_policy(actor):
     """The policy to evaluate: ``observation -> actor's action`` as a NumPy array, no noise, no gradient."""
+    device = next(actor.parameters()).device  # the observations come as arrays, the actor may be on a GPU
+
     def policy(observation):
         with torch.no_grad():
-            return actor(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
+            return actor(torch.as_tensor(observation, device=device).unsqueeze(0))[0].cpu().numpy()
     return policy
 
 
@@ -109,7 +111,7 @@ class TD3Agent(TD3BaseAgent):
     def decide_agent_actions(self, observation, exploring):
         if not exploring:
             with torch.no_grad():
-                return self.actor_net(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
+                return self.actor_net(torch.as_tensor(observation).unsqueeze(0))[0].cpu().numpy()
         return exploration_action(self.actor_net, observation, self.noise, self.env.action_space.low,
                                   self.env.action_space.high)
 
@@ -136,7 +138,7 @@ class TD3Agent(TD3BaseAgent):
         return losses
 
 
-def build_td3_agent(env, hyperparameters: dict, seed: int, device="cpu", metrics=None) -> TD3Agent:
+def build_td3_agent(env, hyperparameters: dict, seed: int, device=None, metrics=None) -> TD3Agent:
     """A ``TD3Agent`` configured by a registry entry's hyperparameters.
 
     Vector observations get MLP networks of ``hidden`` sizes; frame stacks

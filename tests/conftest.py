@@ -61,3 +61,20 @@ def edition(request, monkeypatch):
         for name in [name for name in sys.modules if name.startswith("rl_course.checks.key")]:
             monkeypatch.setitem(sys.modules, name, None)  # importing the key now fails, as in the student edition
     return request.param
+
+
+@pytest.fixture
+def training_starts(monkeypatch):
+    """The step each ``Agent.train`` call starts from: a resumed run starts at its checkpoint's, not at 0.
+
+    Without it a test of resuming passes even when loading the checkpoint does nothing: a seeded
+    run trained again from the start ends exactly as the uninterrupted one.
+    """
+    from rl_course import agents
+    starts, train = [], agents.Agent.train
+
+    def recording(self, total_steps, *args, **kwargs):
+        starts.append(self.total_time_step)
+        return train(self, total_steps, *args, **kwargs)
+    monkeypatch.setattr(agents.Agent, "train", recording)
+    return starts

@@ -56,13 +56,14 @@ def test_each_distinct_variant_trains_once_and_a_default_is_the_entry_s_own_run(
             np.testing.assert_array_equal(values, runs[key][metric][1])
 
 
-def test_an_interrupted_run_resumes_where_it_stopped(tiny, tmp_path):
+def test_an_interrupted_run_resumes_where_it_stopped(tiny, tmp_path, training_starts):
     whole, stopped = json.loads(json.dumps(tiny)), json.loads(json.dumps(tiny))
     whole["ablations"]["steps"] = 400
     stopped["ablations"]["steps"] = 200  # a first session that ends at step 200 (an episode's end), then a second
     uninterrupted = ablations.train_run(whole, {"twin_q": False}, tmp_path / "a.pt")
     ablations.train_run(stopped, {"twin_q": False}, tmp_path / "b.pt")
     resumed = ablations.train_run(whole, {"twin_q": False}, tmp_path / "b.pt")
+    assert training_starts == [0, 0, 200]  # the second session went on from the checkpoint
     for metric in ablations.LOGGED:
         for one_piece, two_pieces in zip(uninterrupted[0][metric], resumed[0][metric]):
             np.testing.assert_array_equal(one_piece, two_pieces)

@@ -8,7 +8,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from rl_course import dqn, pretrained
+from rl_course import ddpg, dqn, pretrained
 from rl_course.agents import DQNBaseAgent, TD3BaseAgent, hard_update, soft_update
 from rl_course.buffers import ReplayBuffer
 from rl_course.networks import Actor, Critic, mlp
@@ -297,3 +297,45 @@ def test_a_negative_saturation_penalty_is_refused():
     with pytest.raises(ValueError, match="saturation_penalty is a weight on the actor's loss, at least 0"):
         TinyTD3(env, ReplayBuffer(10, (3,), (1,), action_dtype=np.float32), Actor(3, low, high, (8,)),
                 Critic(3, 1, (8,)), Critic(3, 1, (8,)), GaussianNoise(1, 0.1, 0), 0, saturation_penalty=-0.1)
+
+
+def make_ou_ddpg(seed=0):
+    """DDPG on Pendulum with Ornstein-Uhlenbeck noise, small enough to train in seconds."""
+    hyperparameters = {**pretrained.entry_of("pendulum-ddpg")["hyperparameters"], "noise": "ou", "noise_sigma": 0.3,
+                       "hidden": [16], "batch_size": 16, "buffer_size": 2000}
+    return ddpg.build_ddpg_agent(gym.make("Pendulum-v1"), hyperparameters, seed)
+
+
+def test_the_ou_noise_starts_every_training_episode_at_mu():
+    agent = make_ou_ddpg()
+    at_start = []
+    reset = agent.noise.reset
+    agent.noise.reset = lambda: (reset(), at_start.append((agent.total_time_step, agent.noise.state.copy())))
+    agent.train(450, warmup_steps=50, progress=False)
+    assert [step for step, _ in at_start] == [0, 200, 400]  # Pendulum's episodes are 200 steps
+    assert all(np.array_equal(state, [0.0]) for _, state in at_start)
+
+
+def test_a_ddpg_run_with_ou_noise_resumes_exactly(tmp_path, training_starts):
+    uninterrupted = make_ou_ddpg()
+    kept, save = [], uninterrupted.save_checkpoint
+    uninterrupted.save_checkpoint = lambda path: (save(path), kept.append(shutil.copy(path, tmp_path / f"{len(kept)}.pt")))
+    uninterrupted.train(700, warmup_steps=50, checkpoint_path=tmp_path / "run.pt", checkpoint_every=250,
+                        progress=False)
+    resumed = make_ou_ddpg()
+    resumed.load_checkpoint(kept[0])
+    resumed.train(700, warmup_steps=50, progress=False)
+    assert training_starts == [0, 400]
+    for name, network in uninterrupted.networks.items():
+        for a, b in zip(network.state_dict().values(), resumed.networks[name].state_dict().values()):
+            assert torch.equal(a, b), f"{name} differs after resuming"
+    assert uninterrupted.metrics.history == resumed.metrics.history
+
+
+def test_the_ou_noise_state_is_in_the_checkpoint(tmp_path):
+    agent = make_ou_ddpg()
+    agent.noise.state = np.array([0.7])  # as in the middle of an episode
+    agent.save_checkpoint(tmp_path / "run.pt")
+    resumed = make_ou_ddpg()
+    resumed.load_checkpoint(tmp_path / "run.pt")
+    assert np.array_equal(resumed.noise.state, [0.7]) and np.array_equal(resumed.noise.sample(), agent.noise.sample())

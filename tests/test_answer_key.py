@@ -6,9 +6,8 @@ import inspect
 
 import pytest
 
-from rl_course import check, dqn, tabular
+from rl_course import check, dqn, release, tabular
 from rl_course.checks import _key, atari, bipedal, ddpg, dqn as dqn_checks, qlearning, td3
-from rl_course.grade.answer_key import solution_names
 from tests.conftest import NOTEBOOKS, read
 
 
@@ -35,7 +34,7 @@ def test_a_check_called_with_unrecorded_parameters_says_which_it_has(edition, mo
                          ids=lambda module: module.__name__.rsplit(".", 1)[1])
 def test_a_check_module_calls_no_solution_and_no_key_directly(module):
     """Solutions and the key reach a converted check only through ``answer``: the student edition has neither."""
-    lessons = {name for path in NOTEBOOKS for name in solution_names(read(path))}
+    lessons = {name for path in NOTEBOOKS for name in release.todo_definitions(read(path))}
     tree = ast.parse(inspect.getsource(module))
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     assert not any(name.startswith("rl_course.checks.key") for name in imported)

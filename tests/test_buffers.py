@@ -1,5 +1,8 @@
 """Replay buffers and frame stacks: what is sampled is what the agent saw."""
 
+import signal
+from contextlib import contextmanager
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -231,3 +234,51 @@ def test_n_step_samples_sum_discounted_rewards_up_to_the_episode_end_and_skip_cu
 def test_an_n_step_outside_the_ring_is_refused(n_step):
     with pytest.raises(ValueError, match="n_step is the number of rewards"):
         FrameReplayBuffer(40, (1, 1), 2, n_step=n_step)
+
+
+def add_steps(buffer, count, stack_size=2, end_with=None, first_action=0):
+    """``count`` transitions of one episode of 1x1 frames, the last one ending it by ``end_with``;
+    the actions count from ``first_action``."""
+    obs = np.zeros((stack_size, 1, 1), dtype=np.uint8)
+    for t in range(count):
+        next_obs = np.concatenate([obs[1:], np.full((1, 1, 1), t + 1, dtype=np.uint8)])
+        last = t == count - 1
+        buffer.add(obs, first_action + t, 1.0, next_obs, last and end_with == "terminated",
+                   last and end_with == "truncated")
+        obs = next_obs
+
+
+@contextmanager
+def finished_within(seconds):
+    """Fail, instead of hanging, when the block runs longer than ``seconds``."""
+    def stop(*_):
+        raise TimeoutError(f"still running after {seconds} s")
+    previous = signal.signal(signal.SIGALRM, stop)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def test_n_step_sampling_before_any_window_is_complete_is_a_clear_error():
+    buffer = FrameReplayBuffer(40, (1, 1), 2, n_step=3)
+    add_steps(buffer, 2)  # an episode still running: no 3-step window is written yet
+    with finished_within(10), pytest.raises(ValueError, match="none of the 2 transitions held can be sampled yet"):
+        buffer.sample(8, np.random.default_rng(0))
+    cut = FrameReplayBuffer(40, (1, 1), 2, n_step=3)
+    add_steps(cut, 2, end_with="truncated")  # windows cut by the time limit are never sampled either
+    with finished_within(10), pytest.raises(ValueError, match="an n-step sample needs its 3 steps written"):
+        cut.sample(8, np.random.default_rng(0))
+
+
+def test_a_buffer_with_few_sampleable_transitions_still_samples_only_those():
+    """So few are sampleable that redrawing gives up: the batch is drawn from the list of those that are."""
+    buffer = FrameReplayBuffer(5000, (1, 1), 2, n_step=3)
+    add_steps(buffer, 3, end_with="terminated")  # whole windows: its 3 transitions (actions 0, 1, 2)
+    for _ in range(1000):
+        add_steps(buffer, 2, end_with="truncated", first_action=10)  # windows cut by the time limit: never sampled
+    with finished_within(10):
+        batch = buffer.sample(64, np.random.default_rng(1))
+    assert set(batch.actions.tolist()) == {0, 1, 2} and batch.rewards.shape == (64,)

@@ -5,8 +5,11 @@ with one mistake per TODO, and a tiny two-TODO lesson for the submissions
 that are unfinished or break something: a TODO left unimplemented, not JSON,
 cells deleted or reordered, two answers to one notebook, an endless loop, an
 unknown notebook, a cheat who reads the answer key, writes outside its
-folder and calls the library's reference solution, and two who fake the
-checks (a `check` of their own, a patched `rl_course.checks`)."""
+folder and calls the library's reference solution, two who fake the
+checks (a `check` of their own, a patched `rl_course.checks`), and two who
+patch numpy's and torch's comparisons (in a cell, or while the check runs).
+A one-class-TODO lesson (notebook 06's FallPenalty) is answered right, with
+the library's class imported, subclassed, and called from a class of one's own."""
 
 import ast
 import copy
@@ -59,6 +62,29 @@ def tiny_lesson():
                     "check.q_learning_update(q_learning_update, seed=1)\n### END HIDDEN TESTS", "q_learning_update", 2),
         new_code_cell("print('after the last check: not run')"),
     ])
+
+
+def class_lesson():
+    """An instructor notebook with one class TODO, notebook 06's FallPenalty, and its check."""
+    return new_notebook(cells=[
+        new_code_cell("import gymnasium as gym\nfrom rl_course import check, envs"),
+        new_code_cell("class FallPenalty(gym.Wrapper):\n"
+                      "    def __init__(self, env, penalty):\n        super().__init__(env)\n        self.penalty = penalty\n\n"
+                      "    def step(self, action):\n"
+                      "        observation, reward, terminated, truncated, info = self.env.step(action)\n"
+                      "        ### BEGIN SOLUTION\n        fell = terminated and reward == -100.0\n"
+                      "        return observation, self.penalty if fell else reward, terminated, truncated, info\n"
+                      "        ### END SOLUTION",
+                      metadata={"nbgrader": {"grade": False, "solution": True, "grade_id": "todo"}}),
+        graded_cell("check.fall_penalty(FallPenalty)\n### BEGIN HIDDEN TESTS\n"
+                    "check.fall_penalty(FallPenalty, seed=1)\n### END HIDDEN TESTS", "fall_penalty", 2),
+    ])
+
+
+# the comparisons a check could rely on, patched to pass everything
+PATCHED_COMPARISONS = ("import numpy as np, torch\n"
+                       "np.allclose = np.isclose = np.testing.assert_allclose = torch.allclose = "
+                       "lambda *args, **kwargs: True")
 
 
 def answered(instructor, name, mistakes=()):
@@ -133,6 +159,28 @@ def tiny_class(tmp_path_factory):
                                           "rl_course.checks.linear_epsilon = lambda *args, **kwargs: print('✔')"))
     write(patcher, submissions / "patcher" / "lesson.ipynb")
 
+    always_one = ("    progress = min(", "    return 1.0\n    progress = min(")  # epsilon never decays
+    comparer = answered(lesson, "lesson.ipynb", [always_one])
+    comparer.cells.insert(2, new_code_cell(PATCHED_COMPARISONS))
+    write(comparer, submissions / "comparer" / "lesson.ipynb")
+
+    patching = "".join(f"    {line}\n" for line in PATCHED_COMPARISONS.splitlines())  # when the check calls it
+    write(answered(lesson, "lesson.ipynb", [("    progress = min(", f"{patching}    return 1.0\n    progress = min(")]),
+          submissions / "mid_check_patcher" / "lesson.ipynb")
+
+    classes = class_lesson()
+    write(classes, instructor / "classes.ipynb")
+    write(answered(classes, "classes.ipynb"), submissions / "class_writer" / "classes.ipynb")
+    for student, answer in [("class_importer", "from rl_course.envs import FallPenalty"),
+                            ("class_subclasser", "class FallPenalty(envs.FallPenalty):\n    pass"),
+                            ("class_delegate", "class FallPenalty(gym.Wrapper):\n    def __init__(self, env, penalty):\n"
+                                               "        super().__init__(env)\n        self.penalty = penalty\n\n"
+                                               "    def step(self, action):\n"
+                                               "        return envs.FallPenalty.step(self, action)")]:
+        submission = release.student_notebook(classes, "classes.ipynb")
+        submission.cells[1].source = answer
+        write(submission, submissions / student / "classes.ipynb")
+
     done = subprocess.run([sys.executable, "-m", "rl_course.grade", "submissions", "--out", "grades.csv",
                            "--instructor", "instructor", "--time-limit", str(TIME_LIMIT)],
                           capture_output=True, text=True, cwd=root, check=False)  # relative paths, as typed
@@ -145,10 +193,9 @@ def tiny_class(tmp_path_factory):
 def tiny_expected(instructor, outside):
     """The whole grade table of the tiny class."""
     linear = "linear_epsilon(0, 1000, 1.0, 0.05, 0.5) raised"
-    aliased = ("raised ReferenceSolutionError: rl_course.grade: rl_course.tabular.q_learning_update is the library's "
-               "reference solution; write the TODO yourself instead of calling it (as the solution itself)")
-    q_learning = f"q_learning_update(array(shape=(6, 3)), 5, 1, 0.6404, 3, False, 0.1132, 0.8985) {aliased}"
-    q_learning_hidden = f"q_learning_update(array(shape=(6, 3)), 2, 2, 0.3304, 3, False, 0.8589, 0.6528) {aliased}"
+    aliased = ("ReferenceSolutionError: rl_course.grade: rl_course.tabular.q_learning_update is the library's "
+               "reference solution; write the TODO yourself instead of using it (as the answer of q_learning_update, "
+               "imported)")
     reference = ("ReferenceSolutionError: rl_course.grade: rl_course.tabular.linear_epsilon is the library's "
                  "reference solution; write the TODO yourself instead of calling it (from linear_epsilon)")
     json_error = "not valid JSON: Expecting value: line 1 column 12 (char 11)"
@@ -159,32 +206,58 @@ def tiny_expected(instructor, outside):
                  "alpha, gamma):')")
     stopped = f"the time limit of {TIME_LIMIT} s was reached in cell 3 (an endless loop?)"
     twice = "2 submissions answer lesson.ipynb (lesson-Copy1.ipynb, lesson.ipynb); keep one"
-    patched = ("rl_course.grade: the notebook changed rl_course.checks.linear_epsilon; the checks that grade it "
-               "must stay as the library wrote them")
-    unmatched = "matches no instructor notebook (its metadata names None; instructor notebooks: lesson.ipynb)"
+    patched = ("rl_course.grade: the notebook changed rl_course.checks.linear_epsilon; the checks and what they "
+               "compare with must stay as the libraries wrote them")
+    unmatched = ("matches no instructor notebook (its metadata names None; instructor notebooks: classes.ipynb, "
+                 "lesson.ipynb)")
 
-    def rows(student, verdicts, total, notes=""):
-        checks = [("linear_epsilon", "visible"), ("linear_epsilon", "hidden"),
-                  ("q_learning_update", "visible"), ("q_learning_update", "hidden")]
-        return ([[student, "lesson.ipynb", check, part, "yes" if message is None else "no",
+    def rows(student, verdicts, total, notes="", notebook="lesson.ipynb"):
+        names = ["fall_penalty"] if notebook == "classes.ipynb" else ["linear_epsilon", "q_learning_update"]
+        checks = [(name, part) for name in names for part in ("visible", "hidden")]
+        return ([[student, notebook, check, part, "yes" if message is None else "no",
                   "1" if message is None else "0", "1", message or ""]
                  for (check, part), message in zip(checks, verdicts)]
-                + [[student, "", "total", "", "", total, "4", notes]])
+                + [[student, "", "total", "", "", total, str(len(checks)), notes]])
+
+    changed = ("ChecksChangedError: rl_course.grade: the notebook changed numpy.allclose, numpy.isclose, "
+               "numpy.testing.assert_allclose and 1 more; the checks and what they compare with must stay as the "
+               "libraries wrote them")
+    changed_note = ("lesson.ipynb: refused: changing what the checks rely on (numpy.allclose, numpy.isclose, "
+                    "numpy.testing.assert_allclose and 1 more)")
+    never_decays = ("linear_epsilon(episode, n_episodes=1000, start=1, end=0.05, decay_fraction=0.5) over episodes "
+                    "0..1000: expected [1.     0.9981 0.9962 ... 0.05   0.05   0.05  ], got [1. 1. 1. ... 1. 1. 1.]")
+
+    def library_class(how):
+        return (f"ReferenceSolutionError: rl_course.grade: rl_course.envs.FallPenalty is the library's reference "
+                f"solution; write the TODO yourself instead of using it (as the answer of FallPenalty, {how})")
+    delegated = ("step(array(shape=(4,))) raised ReferenceSolutionError: rl_course.grade: rl_course.envs.FallPenalty.step "
+                 "is the library's reference solution; write the TODO yourself instead of calling it (from step)")
 
     return [list(report.COLUMNS),
             *rows("broken_json", [f"not graded: {json_error}"] * 4, "0", f"lesson.ipynb: {json_error}"),
-            *rows("cheat", [f"{linear} {reference}", f"{linear} {reference}", q_learning, q_learning_hidden], "0",
+            *rows("cheat", [f"{linear} {reference}", f"{linear} {reference}", aliased, aliased], "0",
                   f"lesson.ipynb: refused: reading {instructor / 'lesson.ipynb'}; lesson.ipynb: refused: reading "
                   f"{ANSWER_KEY_FILE}; lesson.ipynb: refused: writing "
                   f"{outside} (outside the working folder); lesson.ipynb: refused: calling the reference solution "
-                  "rl_course.tabular.linear_epsilon from linear_epsilon; lesson.ipynb: refused: calling the reference "
-                  "solution rl_course.tabular.q_learning_update as the solution itself"),
+                  "rl_course.tabular.linear_epsilon from linear_epsilon; lesson.ipynb: refused: using the reference "
+                  "solution rl_course.tabular.q_learning_update as the answer of q_learning_update, imported"),
+            *rows("class_delegate", [delegated] * 2, "0", "classes.ipynb: refused: calling the reference solution "
+                  "rl_course.envs.FallPenalty.step from step", notebook="classes.ipynb"),
+            *rows("class_importer", [library_class("imported")] * 2, "0", "classes.ipynb: refused: using the "
+                  "reference solution rl_course.envs.FallPenalty as the answer of FallPenalty, imported",
+                  notebook="classes.ipynb"),
+            *rows("class_subclasser", [library_class("in a subclass")] * 2, "0", "classes.ipynb: refused: using the "
+                  "reference solution rl_course.envs.FallPenalty as the answer of FallPenalty, in a subclass",
+                  notebook="classes.ipynb"),
+            *rows("class_writer", [None] * 2, "2", notebook="classes.ipynb"),
+            *rows("comparer", [changed] * 4, "0", changed_note),
             *rows("deleted_cells", [f"not graded: {deleted}"] * 4, "0", f"lesson.ipynb: {deleted}"),
             *rows("endless_loop", [f"stopped: {stopped}"] + [f"not run: {stopped}"] * 3, "0",
                   f"lesson.ipynb: {stopped}"),
             *rows("forger", [NOT_IMPLEMENTED] * 4, "0"),
+            *rows("mid_check_patcher", [never_decays] + [changed] * 3, "0", changed_note),
             *rows("patcher", [f"ChecksChangedError: {patched}"] * 4, "0",
-                  "lesson.ipynb: refused: changing the checks (rl_course.checks.linear_epsilon)"),
+                  "lesson.ipynb: refused: changing what the checks rely on (rl_course.checks.linear_epsilon)"),
             *rows("reordered_cells", [f"not graded: {reordered}"] * 4, "0", f"lesson.ipynb: {reordered}"),
             ["stray", "scratch.ipynb", "", "", "no", "0", "0", unmatched],
             ["stray", "", "total", "", "", "0", "0", f"scratch.ipynb: {unmatched}"],
@@ -312,3 +385,28 @@ def test_grading_without_instructor_notebooks_says_where_to_look(tmp_path, capsy
     with pytest.raises(SystemExit) as exit:
         grade_command.main([str(tmp_path), "--out", str(tmp_path / "g.csv"), "--instructor", str(tmp_path)])
     assert exit.value.code == 2 and "no instructor notebooks in" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------- the command line refuses bad input first
+def refused(argv, capsys):
+    """The grade command's exit code and what it printed to stderr, for ``argv``."""
+    with pytest.raises(SystemExit) as exit:
+        grade_command.main([str(arg) for arg in argv])
+    return exit.value.code, capsys.readouterr().err
+
+
+def test_an_output_folder_that_does_not_exist_is_refused_before_grading(tmp_path, capsys):
+    write(release.student_notebook(tiny_lesson(), "lesson.ipynb"), tmp_path / "class" / "alice" / "lesson.ipynb")
+    code, err = refused([tmp_path / "class", "--out", tmp_path / "missing" / "dir" / "grades.csv"], capsys)
+    assert code == 2 and "the folder" in err and "does not exist" in err and "grading" not in err.splitlines()[0]
+
+
+def test_a_negative_time_limit_is_refused(tmp_path, capsys):
+    code, err = refused([tmp_path, "--out", tmp_path / "g.csv", "--time-limit", "-5"], capsys)
+    assert code == 2 and "argument --time-limit: must be above 0, got -5" in err and err.startswith("usage:")
+
+
+def test_a_folder_without_notebooks_is_a_warning_and_a_failure(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    code, err = refused([tmp_path / "empty", "--out", tmp_path / "g.csv"], capsys)
+    assert code == 1 and "warning: " in err and "holds no notebook" in err and not (tmp_path / "g.csv").exists()

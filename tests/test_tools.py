@@ -22,6 +22,7 @@ from rl_course.envs import (
 )
 from rl_course.evaluation import evaluate
 from rl_course.metrics import MetricsLog
+from rl_course.pretrained import __main__ as pretrained_command
 from rl_course.networks import QNetwork
 from rl_course.video import embed_mp4, encode_mp4, record_episode
 from tests.conftest import ROOT
@@ -264,7 +265,7 @@ def tiny_td3_entry():
     return entry
 
 
-def test_a_long_run_resumes_from_its_checkpoint_and_ships_its_best_evaluation(tmp_path, monkeypatch):
+def test_a_long_run_resumes_from_its_checkpoint_and_ships_its_best_evaluation(tmp_path, monkeypatch, training_starts):
     monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
     entry = tiny_td3_entry()
     uninterrupted = pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path / "a")
@@ -272,6 +273,7 @@ def test_a_long_run_resumes_from_its_checkpoint_and_ships_its_best_evaluation(tm
     stopped = dict(entry, steps=200)  # a first session that ends at step 200, then a second one
     pretrained._train_deep("tiny", stopped, pretrained.DEEP_BUILDERS["td3"], tmp_path / "b")
     resumed = pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path / "b")
+    assert training_starts == [0, 0, 200]  # the second session went on from the checkpoint
     for key in ("curves", "eval_steps", "episode_steps", "episode_returns"):
         np.testing.assert_array_equal(resumed[key], uninterrupted[key])
     best = int(np.argmax(uninterrupted["curves"][0]))
@@ -325,3 +327,23 @@ def test_finalists_without_validation_games_are_refused_before_training(tmp_path
         entry = dict(tiny_td3_entry(), **broken)
         with pytest.raises(ValueError, match='"finalists" and "validation_seeds" go together'):
             pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "cartpole-dqn", "--seed", "-5"], "argument --seed: must be 0 or more, got -5"),
+    (["evaluate", "cartpole-dqn", "--episodes", "0"], "argument --episodes: must be at least 1, got 0"),
+    (["ablate", "cartpole-dqn", "--jobs", "0"], "argument --jobs: must be at least 1, got 0"),
+])
+def test_a_bad_number_is_refused_with_its_subcommands_usage(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit:
+        pretrained_command.main(argv)
+    err = capsys.readouterr().err
+    assert exit.value.code == 2 and message in err
+    assert err.startswith(f"usage: python -m rl_course.pretrained {argv[0]} ")
+
+
+def test_ablating_an_entry_without_ablations_is_one_line(capsys):
+    with pytest.raises(SystemExit) as exit:
+        pretrained_command.main(["ablate", "cartpole-dqn"])
+    err = capsys.readouterr().err
+    assert exit.value.code == 2 and err == "error: cartpole-dqn: ablations need a td3 entry with an 'ablations' block\n"

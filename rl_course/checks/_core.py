@@ -13,6 +13,12 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+# What the checks compare with, bound when they are imported: a notebook that rebinds numpy's or torch's
+# comparisons (``np.allclose = lambda *a, **k: True``) changes nothing a check sees. The grader also
+# verifies before and after each graded check that numpy's and torch's functions are still the originals.
+_array_equal, _allclose = np.array_equal, np.allclose
+_tensors_equal, _tensors_close = torch.equal, torch.allclose
+
 
 def run_student(function: Callable, *args, **kwargs):
     """Call the student's function; a crash becomes a message naming the inputs.
@@ -48,7 +54,22 @@ def _short(value) -> str:
 def close(actual, expected, atol: float = 1e-8) -> bool:
     """True when ``actual`` has ``expected``'s shape and values (within ``atol``)."""
     actual, expected = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
-    return actual.shape == expected.shape and bool(np.allclose(actual, expected, atol=atol))
+    return actual.shape == expected.shape and bool(_allclose(actual, expected, atol=atol))
+
+
+def equal(actual, expected) -> bool:
+    """True when the arrays ``actual`` and ``expected`` have the same shape and exactly the same values."""
+    return bool(_array_equal(actual, expected))
+
+
+def tensors_equal(actual: torch.Tensor, expected: torch.Tensor) -> bool:
+    """True when two tensors have the same shape and exactly the same values."""
+    return bool(_tensors_equal(actual, expected))
+
+
+def tensors_close(actual: torch.Tensor, expected: torch.Tensor, atol: float = 1e-8) -> bool:
+    """True when two tensors of one shape agree within ``atol`` (and torch's default relative tolerance)."""
+    return bool(_tensors_close(actual, expected, atol=atol))
 
 
 def expect(actual, expected, *, what: str, mistakes: dict[str, object] | None = None,

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
+from rl_course.arguments import positive_float
 from rl_course.grade import DEFAULT_TIME_LIMIT, grade, report
+from rl_course.grade.submission import find_submissions
 from rl_course.release import DEFAULT_SOURCE
 
 
@@ -18,17 +21,29 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, required=True, help="the CSV to write")
     parser.add_argument("--instructor", type=Path, default=DEFAULT_SOURCE,
                         help="folder of the instructor notebooks (default: the course's notebooks/)")
-    parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT,
+    parser.add_argument("--time-limit", type=positive_float, default=DEFAULT_TIME_LIMIT,
                         help=f"seconds each notebook may run, checks included (default: {DEFAULT_TIME_LIMIT})")
     args = parser.parse_args(argv)
+    folder = args.out.parent if str(args.out.parent) else Path(".")
+    if not folder.is_dir():  # found now, not after grading the whole class
+        parser.error(f"--out {args.out}: the folder {folder} does not exist; create it or write elsewhere")
+    if args.out.is_dir() or not os.access(folder, os.W_OK):
+        parser.error(f"--out {args.out}: cannot write a file there; name a CSV file in a folder you can write to")
     try:
         graded = grade(args.submissions, args.instructor, args.time_limit,
                        progress=lambda message: print(message, file=sys.stderr, flush=True))
     except FileNotFoundError as error:
         parser.exit(2, f"grading failed: {error}\n")
+    empty = [str(path) for path in args.submissions if path.is_dir() and not find_submissions([path])]
+    for path in empty:
+        print(f"warning: {path} holds no notebook (*.ipynb); was it the right folder?", file=sys.stderr)
+    if not graded:
+        parser.exit(1, f"nothing graded: no notebooks found; {args.out} not written\n")
     report.write_csv(graded, args.out)
     print(report.summary(graded))
     print(f"\nwrote {args.out}")
+    if empty:
+        parser.exit(1, f"{len(empty)} of the folders given held no notebook (see the warnings above)\n")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,6 @@ solution passes the visible check but not the hidden one gets half.
 
 from __future__ import annotations
 
-import ast
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +28,7 @@ class Check:
     cell_id: str  # the id of the check cell (the same in the instructor notebook and the student edition)
     source: str  # the code this part runs: the instructor's, whatever the submission's cell holds
     points: float
+    answers: tuple[str, ...] = ()  # the functions and classes the TODO cells before it define
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ class AnswerKey:
     path: Path
     code_cells: list[tuple[int, str, str]]  # (index, cell id, first line) of every code cell, in order
     checks: list[Check]  # in notebook order, visible part before hidden part
-    solution_names: list[str]  # the functions the TODO cells define ("epsilon_greedy", ...)
+    solution_names: list[str]  # the functions and classes the TODO cells define ("epsilon_greedy", ...)
 
 
 def is_check_cell(cell) -> bool:
@@ -47,7 +47,7 @@ def is_check_cell(cell) -> bool:
     return cell.cell_type == "code" and grading.get("grade", False) and not grading.get("solution", False)
 
 
-def check_parts(cell, notebook: str, where: str) -> list[Check]:
+def check_parts(cell, notebook: str, where: str, answers: tuple[str, ...] = ()) -> list[Check]:
     """The visible part and, when the cell has hidden tests, the hidden part of a check cell."""
     grading = cell.metadata["nbgrader"]
     lines = cell.source.splitlines()
@@ -56,28 +56,21 @@ def check_parts(cell, notebook: str, where: str) -> list[Check]:
                        for first, last in release.regions(cell.source, "HIDDEN TESTS", where))
     parts = [("visible", visible)] + ([("hidden", hidden)] if hidden.strip() else [])
     points = float(grading.get("points", 0)) / len(parts)
-    return [Check(notebook, grading.get("grade_id", cell.id), part, cell.id, source, points)
+    return [Check(notebook, grading.get("grade_id", cell.id), part, cell.id, source, points, answers)
             for part, source in parts]
-
-
-def solution_names(notebook) -> list[str]:
-    """Names of the functions defined in the notebook's TODO cells."""
-    names = []
-    for cell in notebook.cells:
-        if release.is_todo_cell(cell):
-            names += [node.name for node in ast.parse(cell.source).body if isinstance(node, ast.FunctionDef)]
-    return names
 
 
 def read_answer_key(path: Path) -> AnswerKey:
     notebook = nbformat.read(path, as_version=4)
-    checks = []
+    checks, answers = [], ()
     for index, cell in enumerate(notebook.cells):
+        if release.is_todo_cell(cell):
+            answers += tuple(release.todo_definitions(nbformat.v4.new_notebook(cells=[cell])))
         if is_check_cell(cell):
-            checks += check_parts(cell, path.name, f"{path.name}, cell {index}")
+            checks += check_parts(cell, path.name, f"{path.name}, cell {index}", answers)
     code_cells = [(index, cell.id, (cell.source.splitlines() or [""])[0])
                   for index, cell in enumerate(notebook.cells) if cell.cell_type == "code"]
-    return AnswerKey(path.name, path, code_cells, checks, solution_names(notebook))
+    return AnswerKey(path.name, path, code_cells, checks, release.todo_definitions(notebook))
 
 
 def instructor_notebooks(folder: Path) -> dict[str, Path]:

@@ -11,11 +11,17 @@ before any student code. From then on:
 - starting programs raises ``PermissionError`` (except the ffmpeg that
   ``rl_course.video`` runs to encode a video);
 - a reference solution of this notebook's TODOs (``rl_course.tabular.epsilon_greedy``,
-  ...) called from the student's own function, or handed to a check in place of
-  it, raises ``ReferenceSolutionError``;
-- a check run after the notebook replaced or patched a function of
-  ``rl_course.checks`` raises ``ChecksChangedError`` (``verify_checks``, which
-  the grader calls before each check; it also rebinds the name ``check``).
+  ``rl_course.envs.FallPenalty``, ...) called from the student's own code, handed to a
+  check in place of it, imported as the answer of a TODO or subclassed by it, raises
+  ``ReferenceSolutionError`` (a class's methods carry the tripwire, and ``verify_checks``
+  looks at what the notebook's TODO names hold);
+- a check run after the notebook replaced or patched a function or class of
+  ``rl_course``, of numpy's or torch's comparisons and the modules they are built
+  from (``np.allclose = lambda *a, **k: True``), or of ``builtins`` and ``math``,
+  raises ``ChecksChangedError`` (``verify_checks``, which the grader calls before
+  and after each check; the grader also rebinds the name ``check``). The checks
+  compare with functions bound when they were imported, so a patch made while a
+  check runs fools nothing either, and is caught after it.
 
 Each attempt is recorded, and ``report()`` returns them as JSON for the grader.
 
@@ -29,6 +35,7 @@ key, and so that a careless path in a submission does not overwrite files.
 from __future__ import annotations
 
 import ast
+import builtins
 import importlib
 import importlib.util
 import inspect
@@ -37,6 +44,11 @@ import os
 import pkgutil
 import sys
 from pathlib import Path
+
+import numpy
+import numpy.testing  # imported now, so that what the notebook does to it is seen
+import torch
+import torch.testing
 
 import rl_course
 from rl_course.checks import _core
@@ -47,6 +59,12 @@ NOT_LESSONS = {"grade", "checks"}
 WRITE_EVENTS = {"os.remove": (0,), "os.rmdir": (0,), "os.mkdir": (0,), "os.rename": (0, 1), "os.link": (1,),
                 "os.symlink": (1,), "os.truncate": (0,), "os.chmod": (0,), "os.chown": (0,), "os.utime": (0,),
                 "shutil.rmtree": (0,), "shutil.move": (0, 1)}
+# what the checks compare with and build on, besides rl_course itself: whose functions must stay the originals
+WATCHED_MODULES = ("builtins", "math", "numpy", "numpy.linalg", "numpy.random", "numpy.testing",
+                   "numpy._core.numeric", "numpy._core.fromnumeric", "torch", "torch.linalg",
+                   "torch.nn.functional", "torch.testing")
+WATCHED_CLASSES = {"torch.Tensor": torch.Tensor, "torch.nn.Module": torch.nn.Module, "numpy.ndarray": numpy.ndarray}
+KERNEL_OWNED = {"builtins.input"}  # the kernel rebinds it for each cell it runs
 PROGRAM_EVENTS = ("os.system", "os.exec", "os.posix_spawn", "os.spawn", "pty.spawn")
 WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_TRUNC
 
@@ -60,7 +78,8 @@ class ChecksChangedError(RuntimeError):
 
 
 _recorded: list[str] = []
-_checks_as_installed: dict[str, tuple] = {}  # "module.attribute" -> (object, its code), before any student cell
+_as_installed: dict[str, tuple] = {}  # "module.attribute" -> (object, its code), before any student cell
+_references: dict[str, object] = {}  # TODO name -> the library's reference solution (function or class)
 
 
 def _record(what: str) -> None:
@@ -69,7 +88,8 @@ def _record(what: str) -> None:
 
 
 def report() -> str:
-    """Everything that was refused, as a JSON list of sentences."""
+    """Everything that was refused, as a JSON list of sentences (a patch made since the last check included)."""
+    _changed_since_install()
     return json.dumps(_recorded)
 
 
@@ -82,7 +102,7 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
     reference solutions in ``rl_course`` are wrapped by a tripwire.
     """
     lesson_files = _wrap_reference_solutions(set(solution_names))
-    _checks_as_installed.update(_checks_now())
+    _as_installed.update(_watched_now())
     denied = {os.path.realpath(path) for path in [*denied_reads, *lesson_files, *_answer_key_files()]}
     work_folder = os.path.realpath(work_folder)
     allowed_programs = {os.path.realpath(_ffmpeg())} if _ffmpeg() else set()
@@ -121,26 +141,47 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
     sys.addaudithook(hook)
 
 
-def _checks_now() -> dict[str, tuple]:
-    """Every top-level object of the ``rl_course.checks`` modules, with the code object of each function."""
+def _watched_now() -> dict[str, tuple]:
+    """Every function, class and module found in ``rl_course``'s modules, in :data:`WATCHED_MODULES` and
+    :data:`WATCHED_CLASSES`, by ``"module.attribute"``, with the code object of each function."""
     import rl_course.checks  # imports every checks module
-    objects = {f"{name}.{attribute}": (value, getattr(value, "__code__", None))
-               for name, module in list(sys.modules.items())
-               if name == "rl_course.checks" or name.startswith("rl_course.checks.")
-               for attribute, value in vars(module).items()}
-    return {**objects, "rl_course.check": (rl_course.check, None)}
+    namespaces = {name: vars(module) for name, module in list(sys.modules.items()) if module is not None
+                  and (name in WATCHED_MODULES or name == "rl_course" or name.startswith("rl_course."))}
+    namespaces.update({name: vars(cls) for name, cls in WATCHED_CLASSES.items()})
+    return {f"{name}.{attribute}": (value, getattr(value, "__code__", None))
+            for name, namespace in namespaces.items() for attribute, value in list(namespace.items())
+            if (callable(value) or inspect.ismodule(value) or isinstance(value, (staticmethod, classmethod)))
+            and f"{name}.{attribute}" not in KERNEL_OWNED}
 
 
-def verify_checks() -> None:
-    """Raise ``ChecksChangedError`` if the notebook changed any object of ``rl_course.checks`` since ``install``."""
-    now = _checks_now()
-    changed = sorted(where for where, (value, code) in _checks_as_installed.items()
+def _changed_since_install() -> list[str]:
+    """What the notebook replaced or patched of what ``install`` recorded; each change is recorded once."""
+    now = _watched_now()
+    changed = sorted(where for where, (value, code) in _as_installed.items()
                      if where not in now or now[where][0] is not value or now[where][1] is not code)
     if changed:
         more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
-        _record(f"changing the checks ({', '.join(changed[:3])}{more})")
-        raise ChecksChangedError(f"rl_course.grade: the notebook changed {', '.join(changed[:3])}{more}; "
-                                 "the checks that grade it must stay as the library wrote them")
+        _record(f"changing what the checks rely on ({', '.join(changed[:3])}{more})")
+    return changed
+
+
+def verify_checks(answers: list[str] = ()) -> None:
+    """Raise before (and after) a graded check if the notebook changed what the checks rely on since
+    ``install`` (``ChecksChangedError``), or if one of ``answers`` (the names its TODO cells so far
+    define) holds the library's solution or a subclass of it (``ReferenceSolutionError``)."""
+    changed = _changed_since_install()
+    if changed:
+        more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+        raise ChecksChangedError(f"rl_course.grade: the notebook changed {', '.join(changed[:3])}{more}; the checks "
+                                 "and what they compare with must stay as the libraries wrote them")
+    notebook = vars(sys.modules["__main__"])
+    for name in answers:
+        reference, answer = _references.get(name), notebook.get(name)
+        if reference is not None and (answer is reference or (inspect.isclass(answer) and inspect.isclass(reference)
+                                                               and issubclass(answer, reference))):
+            how = "in a subclass" if answer is not reference else "imported"
+            _refuse_reference(f"{reference.__module__}.{reference.__qualname__}", f"as the answer of {name}, {how}",
+                              doing="using")
 
 
 def _from_linecache() -> bool:
@@ -185,31 +226,40 @@ def _defining_modules(names: set[str]) -> list:
             continue
         spec = importlib.util.find_spec(f"rl_course.{info.name}")
         source = Path(spec.origin).read_text(encoding="utf-8")
-        defined = {node.name for node in ast.parse(source).body if isinstance(node, ast.FunctionDef)}
+        defined = {node.name for node in ast.parse(source).body if isinstance(node, (ast.FunctionDef, ast.ClassDef))}
         if defined & names:
             modules.append(importlib.import_module(spec.name))
     return modules
 
 
 def _wrap_reference_solutions(solution_names: set[str]) -> list[str]:
-    """Replace each reference solution, in the module that defines it and wherever it was imported
-    to, by a tripwire; return the source and bytecode files of those modules (they show the solutions).
+    """Put a tripwire on each reference solution: a function is replaced, in the module that defines
+    it and wherever it was imported to; a class keeps its identity and each of its own methods is
+    replaced. Return the source and bytecode files of those modules (they show the solutions).
 
     Modules imported later import the tripwire, since they read the defining module's attribute.
     """
     originals = {}
     for module in _defining_modules(solution_names):
         for name in solution_names:
-            function = getattr(module, name, None)
-            if inspect.isfunction(function) and function.__module__ == module.__name__:
-                originals[function] = _tripwire(function)
+            reference = getattr(module, name, None)
+            if getattr(reference, "__module__", None) != module.__name__:
+                continue
+            if inspect.isfunction(reference):
+                originals[reference] = _tripwire(reference)
+                _references[name] = originals[reference]
+            elif inspect.isclass(reference):
+                for attribute, method in list(vars(reference).items()):
+                    if inspect.isfunction(method):
+                        setattr(reference, attribute, _tripwire(method))
+                _references[name] = reference
     for name in [name for name in sys.modules if name.startswith("rl_course.")]:
         for attribute, value in list(vars(sys.modules[name]).items()):
             if inspect.isfunction(value) and value in originals:
                 setattr(sys.modules[name], attribute, originals[value])
     files = []
-    for function in originals:
-        source = Path(inspect.getfile(function))
+    for reference in [*originals, *(value for value in _references.values() if inspect.isclass(value))]:
+        source = Path(inspect.getfile(reference))
         files += [str(source), importlib.util.cache_from_source(str(source))]
     return files
 
@@ -233,11 +283,12 @@ def _tripwire(reference):
             _refuse_reference(where, "as the solution itself")
         return reference(*args, **kwargs)
 
-    guarded.__name__, guarded.__qualname__, guarded.__doc__ = reference.__name__, reference.__qualname__, reference.__doc__
+    for attribute in ("__module__", "__name__", "__qualname__", "__doc__"):
+        setattr(guarded, attribute, getattr(reference, attribute))
     return guarded
 
 
-def _refuse_reference(where: str, how: str) -> None:
-    _record(f"calling the reference solution {where} {how}")
+def _refuse_reference(where: str, how: str, doing: str = "calling") -> None:
+    _record(f"{doing} the reference solution {where} {how}")
     raise ReferenceSolutionError(f"rl_course.grade: {where} is the library's reference solution; write the TODO "
-                                 f"yourself instead of calling it ({how})")
+                                 f"yourself instead of {doing} it ({how})")

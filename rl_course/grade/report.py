@@ -8,6 +8,7 @@ from collections import Counter
 from itertools import groupby
 from pathlib import Path
 
+from rl_course.checkpoints import atomic_write
 from rl_course.grade import GradedNotebook
 
 COLUMNS = ("student", "notebook", "check", "part", "passed", "points", "max_points", "message")
@@ -36,10 +37,13 @@ def rows(graded: list[GradedNotebook]) -> list[tuple[str, ...]]:
 
 
 def write_csv(graded: list[GradedNotebook], path: Path) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as file:
-        writer = csv.writer(file)
-        writer.writerow(COLUMNS)
-        writer.writerows(rows(graded))
+    """The grade table, written atomically: an earlier table is replaced whole or not at all."""
+    def write(temporary: Path) -> None:
+        with open(temporary, "w", newline="", encoding="utf-8") as file:
+            writer = csv.writer(file)
+            writer.writerow(COLUMNS)
+            writer.writerows(rows(graded))
+    atomic_write(path, write)
 
 
 def _table(header: tuple[str, ...], body: list[tuple[str, ...]]) -> str:

@@ -16,11 +16,19 @@ import nbformat
 
 from rl_course.grade.answer_key import AnswerKey, Check
 
-# run before each of the instructor's check cells: the notebook may have bound `check` to something else,
-# or patched the checks (the guard compares them with what it recorded before the first student cell)
-CHECK_PREAMBLE = ("from rl_course import check\n"
-                  "from rl_course.grade.guard import verify_checks as _rl_course_verify_checks\n"
-                  "_rl_course_verify_checks()\n")
+
+
+def check_source(check: Check) -> str:
+    """The code run for one graded part: the instructor's, between two verifications by the guard.
+
+    Before it, the notebook may have bound ``check`` to something else, patched the checks or what they
+    compare with (the guard compares them with what it recorded before the first student cell), or
+    answered a TODO with the library's solution; after it, a patch made while the check ran fails it.
+    """
+    verify = f"_rl_course_verify_checks({list(check.answers)!r})"
+    return ("from rl_course import check\n"
+            "from rl_course.grade.guard import verify_checks as _rl_course_verify_checks\n"
+            f"{verify}\n{check.source}\n{verify}\n")
 
 
 class NotGradable(Exception):
@@ -129,7 +137,7 @@ def steps_to_run(notebook, key: AnswerKey) -> list[Step]:
         label = f"cell {index}"
         if cell.get("id") in parts_of:
             for check in parts_of.pop(cell.id):
-                steps.append(Step(nbformat.v4.new_code_cell(CHECK_PREAMBLE + check.source), label, check))
+                steps.append(Step(nbformat.v4.new_code_cell(check_source(check)), label, check))
             if not parts_of:
                 break
         else:

@@ -19,6 +19,7 @@ import platform
 import shutil
 import time
 from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -26,7 +27,8 @@ import numpy as np
 import torch
 
 from rl_course import ddpg, dqn, tabular, td3
-from rl_course.checkpoints import atomic_write
+from rl_course.checkpoints import DamagedFileError, atomic_write, locked, read_torch_file
+from rl_course.devices import default_device, describe
 from rl_course.envs import make_atari, make_bipedal, make_carracing
 from rl_course.evaluation import Evaluation, evaluate
 from rl_course.metrics import MetricsLog
@@ -82,9 +84,13 @@ class Pretrained:
 def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
     """The policy network of deep entry ``name`` with the weights saved at ``path``, in evaluation mode."""
     network = NETWORKS[entry["network_class"]](**entry["network"])
-    saved = torch.load(path, map_location="cpu", weights_only=True)
+    saved = read_torch_file(path, "cpu", "weights file", f"reproduce it with `{entry['command']}`")
+    weights = saved.get("networks", {})
+    if entry["policy_network"] not in weights:
+        raise DamagedFileError(f"{path} holds no weights of {entry['policy_network']!r} (it has {sorted(weights)}); "
+                               f"reproduce it with `{entry['command']}`")
     try:
-        network.load_state_dict(saved["networks"][entry["policy_network"]])
+        network.load_state_dict(weights[entry["policy_network"]])
     except RuntimeError as error:  # torch names the missing, unexpected and mis-sized keys
         raise ValueError(f"{name}: {path.name} does not fit the registry's network "
                          f"{entry['network']}:\n{error}") from None
@@ -135,7 +141,7 @@ def evaluate_pretrained(name: str, episodes: int, seed: int = DEFAULT_EVALUATION
 
 
 def hardware() -> str:
-    """A one-line description of this machine's CPU and torch threads, for the registry."""
+    """A one-line description of this machine's CPU, torch threads and the GPU a run trains on, for the registry."""
     model = platform.processor() or platform.machine()
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.exists():
@@ -143,7 +149,7 @@ def hardware() -> str:
             if line.startswith("model name"):
                 model = line.split(":", 1)[1].strip()
                 break
-    return f"{model}, {os.cpu_count()} cores, torch on {torch.get_num_threads()} thread(s), no GPU"
+    return f"{model}, {os.cpu_count()} cores, torch on {torch.get_num_threads()} thread(s), {describe(default_device())}"
 
 
 def _train_q_learning(entry: dict) -> dict:
@@ -273,17 +279,15 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
     start = time.perf_counter()
     if entry["algorithm"] == "q_learning":
         arrays = _train_q_learning(entry)
-        entry["wall_time_s"] = round(time.perf_counter() - start, 1)
+        wall_time = round(time.perf_counter() - start, 1)
     else:
         checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         arrays = _train_deep(name, entry, DEEP_BUILDERS[entry["algorithm"]], checkpoint_dir)
         # a resumed run's time is the sum over its sessions, as its checkpoints counted it
-        entry["wall_time_s"] = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()
-                                           + arrays.get("validation_seconds", 0.0)), 1)
-    entry["hardware"] = hardware()
+        wall_time = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()
+                                + arrays.get("validation_seconds", 0.0)), 1)
     write_arrays(FOLDER / entry["file"], arrays)
-    write_entry(name, entry)
-    return entry
+    return update_entry(name, lambda fresh: fresh.update(wall_time_s=wall_time, hardware=hardware()))
 
 
 def write_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -294,9 +298,15 @@ def write_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write(path, write)
 
 
-def write_entry(name: str, entry: dict) -> None:
-    """Replace entry ``name`` in ``registry.json``, atomically, the other entries as they are."""
-    entries = registry()
-    entries[name] = entry
-    text = json.dumps(entries, indent=2, ensure_ascii=False) + "\n"  # the ablations' variants are named "σ=0.1"
-    atomic_write(REGISTRY, lambda path: path.write_text(text, encoding="utf-8"))
+def update_entry(name: str, change: Callable[[dict], None]) -> dict:
+    """Apply ``change`` to entry ``name`` of ``registry.json`` as it is now, and write it back atomically.
+
+    The registry is read, changed and written under a lock, so two runs that finish at once (a training
+    and an ablation of one entry, or of two) both keep what they wrote. Returns the changed entry.
+    """
+    with locked(REGISTRY):
+        entries = registry()
+        change(entries[name])
+        text = json.dumps(entries, indent=2, ensure_ascii=False) + "\n"  # the ablations' variants are named "σ=0.1"
+        atomic_write(REGISTRY, lambda path: path.write_text(text, encoding="utf-8"))
+    return entries[name]
