@@ -8,6 +8,8 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
+from rl_course import car_racing
+
 
 class DiscretizeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Map a continuous ``Box`` observation to one integer state, by binning each dimension.
@@ -97,7 +99,9 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
     84x84) because the track is wide and the car is the only small object:
     the convolutions cost about half as much and still see both. With
     ``action_repeat`` > 1 each action is applied that many times and the
-    rewards are summed, which shortens the credit-assignment horizon.
+    rewards are summed, which shortens the credit-assignment horizon. On the
+    course's ``CarRacing`` (``rl_course.car_racing``) the frames inside a
+    repeat, which nobody sees, are not drawn.
     """
 
     DASHBOARD_ROWS = 12
@@ -123,12 +127,20 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.frame(observation), info
 
     def step(self, action):
+        car = self.env.unwrapped
+        skips = isinstance(car, car_racing.CarRacing)  # the course's CarRacing need not draw what the repeat hides
         total = 0.0
-        for _ in range(self.action_repeat):
+        for repeat in range(self.action_repeat):
+            if skips:
+                car.draw_frames = repeat == self.action_repeat - 1
             observation, reward, terminated, truncated, info = self.env.step(action)
             total += float(reward)
             if terminated or truncated:
                 break
+        if skips:
+            car.draw_frames = True
+            if car.frame_is_stale:  # the episode ended inside the repeat: its last frame is the one to see
+                observation = car.draw_skipped_frame()
         return self.frame(observation), total, terminated, truncated, info
 
 
@@ -178,15 +190,17 @@ class BrakeLimit(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
 
 def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: dict | None = None,
-                   max_brake: float | None = None, **make_kwargs) -> gym.Env:
+                   max_brake: float | None = None, env_id: str = car_racing.ENV_ID, **make_kwargs) -> gym.Env:
     """CarRacing-v3 as the TD3 lab's agent sees it: 64x64 grayscale frames without the dashboard, each
     action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 64, 64)`` uint8.
 
     ``grass_penalty``: the keyword arguments of ``GrassPenalty`` to train on the custom reward
     (per frame, under the action repeat); ``None`` keeps the task's own reward, for evaluation.
     ``max_brake``: ``BrakeLimit``'s cap on the brake; ``None`` keeps the full [0, 1].
+    ``env_id``: the course's CarRacing (``rl_course.car_racing``), or gymnasium's own ``"CarRacing-v3"``,
+    which draws the same frames, slower.
     """
-    env = gym.make("CarRacing-v3", **make_kwargs)
+    env = gym.make(env_id, **make_kwargs)
     if max_brake is not None:
         env = BrakeLimit(env, max_brake)
     if grass_penalty is not None:

@@ -8,11 +8,13 @@ Every ``forward`` checks its input shape and says what it expected.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
 import torch
 from torch import nn
+from torch.optim.optimizer import register_optimizer_step_post_hook
 
 from rl_course.envs import CarRacingPreprocessing
 
@@ -39,10 +41,24 @@ def check_input(x: torch.Tensor, shape: tuple, who: str) -> None:
                          f"{tuple(x.shape)}; add the batch dimension with x.unsqueeze(0) for a single input")
 
 
+# the uint8 stacks frames_to_unit_range converted last, with their version and the result: a TD3 learning step
+# hands one batch's observations and next observations to five to eight encoders, converted once each
+_converted: list[tuple[torch.Tensor, int, torch.Tensor]] = []
+
+
 def frames_to_unit_range(frames: torch.Tensor) -> torch.Tensor:
-    """uint8 frames 0..255 -> float32 in [0, 1]; float frames must already be in [0, 1]."""
+    """uint8 frames 0..255 -> float32 in [0, 1]; float frames must already be in [0, 1].
+
+    The same uint8 tensor, unchanged since (its ``_version``), gets the same result back without a new
+    conversion: one of the last two converted is held, so its identity cannot pass to another tensor.
+    """
     if frames.dtype == torch.uint8:
-        return frames.float() / 255.0
+        for source, version, converted in _converted:
+            if source is frames and version == frames._version:
+                return converted
+        converted = frames.float() / 255.0
+        _converted[:] = [(frames, frames._version, converted), *_converted[:1]]
+        return converted
     if frames.is_floating_point() and frames.numel() and frames.max() > 1.0:
         raise ValueError("float frames must be scaled to [0, 1]; pass the uint8 frames and the network scales them")
     return frames.float()
@@ -166,12 +182,46 @@ def pixel_encoder(stack_size: int) -> nn.Sequential:
                          nn.Tanh())
 
 
+# encoder -> (its last frames, their and its weights' versions and modes, the features); kept beside the
+# encoder, not in it, so that copying a network (a target network) copies no features
+_last_encoded: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+# every optimiser's step forgets them all: fused Adam changes the weights without counting a new version
+register_optimizer_step_post_hook(lambda optimizer, args, kwargs: _last_encoded.clear())
+
+
+def _forgetting(encoder: nn.Module):
+    """A gradient hook that forgets ``encoder``'s last features (and changes no gradient)."""
+    reference = weakref.ref(encoder)  # the features must not keep their encoder alive
+
+    def forget(gradient: torch.Tensor) -> None:
+        alive = reference()
+        if alive is not None:
+            _last_encoded.pop(alive, None)
+    return forget
+
+
 class PixelInput:
-    """For the pixel actor and critic: frames go through ``pixel_encoder`` before the MLP."""
+    """For the pixel actor and critic: frames go through ``pixel_encoder`` before the MLP.
+
+    An encoder remembers its last input and features: the actor, which reads critic 1's
+    encoder, and critic 1 itself encode the same observations with the same weights in TD3's
+    actor step (three times, with the saturation penalty), so they are encoded once. A change
+    of the frames or of a weight (a soft update: their ``_version``; any optimiser's step), of
+    gradient mode or of train/eval mode, or a backward pass through the features, encodes afresh.
+    """
 
     def encode(self, frames: torch.Tensor) -> torch.Tensor:
         check_input(frames, self.input_shape, type(self).__name__)
-        return self.encoder(frames_to_unit_range(frames))
+        state = (frames._version, tuple(p._version for p in self.encoder.parameters()), torch.is_grad_enabled(),
+                 self.encoder.training)
+        last = _last_encoded.get(self.encoder)
+        if last is not None and last[0] is frames and last[1] == state:
+            return last[2]
+        features = self.encoder(frames_to_unit_range(frames))
+        _last_encoded[self.encoder] = (frames, state, features)
+        if features.requires_grad:  # a backward pass through them frees their graph: encode afresh after it
+            features.register_hook(_forgetting(self.encoder))
+        return features
 
 
 class PixelActor(PixelInput, Actor):

@@ -51,3 +51,14 @@ def test_runs_benchmark_refuses_zero_threads():
     done = subprocess.run([sys.executable, "-m", "rl_course.bench", "runs", "--threads", "0"],
                           capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert done.returncode == 2 and "--threads and --updates must be at least 1" in done.stderr
+
+
+def test_carracing_benchmark_times_both_designs_of_the_real_training_loop():
+    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "carracing", "--steps", "4", "--rounds", "2",
+                           "--warmup", "70"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    figures = json.loads(lines[-1])
+    assert {"baseline_steps_per_s", "steps_per_s", "ratio", "shipped_steps_per_s"} <= set(figures)
+    assert figures["steps_each"] == 4 and figures["baseline_threads"] == 1 and figures["threads"] == 2
+    assert any(line.startswith("baseline") for line in lines) and any(line.startswith("new") for line in lines)

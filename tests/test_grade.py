@@ -14,18 +14,21 @@ the library's class imported, subclassed, and called from a class of one's own."
 import ast
 import copy
 import csv
+import functools
 import subprocess
 import sys
 from pathlib import Path
 
 import nbformat
+import numpy as np
 import pytest
+import torch
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 from rl_course import release
 from rl_course.checks.key import qlearning as qlearning_key
 from rl_course.grade import __main__ as grade_command
-from rl_course.grade import answer_key, grade, report
+from rl_course.grade import answer_key, grade, guard, report
 from rl_course.grade.execute import NOT_IMPLEMENTED
 from tests.conftest import ROOT, read
 
@@ -275,8 +278,10 @@ def test_nothing_was_written_outside_the_working_folder(tiny_class):
 
 def test_the_summary_shows_each_student_and_each_check(tiny_class):
     printed = tiny_class["printed"]
-    assert "cheat            0/4    lesson.ipynb 0/4   refused: reading" in printed
-    assert "lesson.ipynb  q_learning_update  visible  0/9     not implemented: the TODO still raises" in printed
+    assert "cheat              0/4    lesson.ipynb 0/4   refused: reading" in printed
+    assert "class_writer       2/2    classes.ipynb 2/2\n" in printed
+    assert "classes.ipynb  fall_penalty       visible  1/4     " in printed
+    assert "lesson.ipynb   q_learning_update  visible  0/11    ChecksChangedError: rl_course.grade: the notebook" in printed
     assert printed.rstrip().endswith("grades.csv")
 
 
@@ -410,3 +415,17 @@ def test_a_folder_without_notebooks_is_a_warning_and_a_failure(tmp_path, capsys)
     (tmp_path / "empty").mkdir()
     code, err = refused([tmp_path / "empty", "--out", tmp_path / "g.csv"], capsys)
     assert code == 1 and "warning: " in err and "holds no notebook" in err and not (tmp_path / "g.csv").exists()
+
+
+def test_the_guard_sees_a_patched_comparison_but_not_torch_wrapping_its_own_manual_seed(monkeypatch):
+    """Checked in this process without installing the guard (its audit hook could not be removed)."""
+    import torch._dynamo  # noqa: F401  (what fused Adam imports: it wraps torch.manual_seed once)
+    monkeypatch.setattr(guard, "_as_installed", guard._watched_now())
+    monkeypatch.setattr(guard, "_recorded", [])
+    installed = torch.manual_seed
+    monkeypatch.setattr(torch, "manual_seed", functools.wraps(installed)(lambda seed: installed(seed)))
+    assert guard._changed_since_install() == [] and guard._recorded == []
+    monkeypatch.setattr(np, "isclose", lambda *args, **kwargs: True)
+    monkeypatch.setattr(torch.Tensor, "__eq__", lambda self, other: True)
+    assert guard._changed_since_install() == ["numpy.isclose", "torch.Tensor.__eq__"]
+    assert guard._recorded == ["changing what the checks rely on (numpy.isclose, torch.Tensor.__eq__)"]

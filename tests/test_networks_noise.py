@@ -1,5 +1,6 @@
 """Networks check their inputs and have the published shapes; noise is seeded and resettable."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -90,3 +91,85 @@ def test_ornstein_uhlenbeck_noise_is_correlated_seeded_and_resets():
     assert np.array_equal(noise.state, np.zeros(2))
     again = OrnsteinUhlenbeckNoise(2, sigma=0.3, seed=0)
     assert np.array_equal(again.sample(), path[0])
+
+
+class _Forgetful(dict):
+    def __setitem__(self, key, value):
+        pass
+
+
+class _ForgetfulList(list):
+    def __setitem__(self, key, value):
+        pass
+
+
+def pixel_td3(seed=0):
+    """A pixel TD3 agent on random 64x64 stacks, its memory filled, ready to learn."""
+    from rl_course import td3
+    from rl_course.buffers import FrameReplayBuffer
+    torch.manual_seed(seed)
+    low, high = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 1.0, 0.2])
+    critic1, critic2 = PixelCritic(3), PixelCritic(3)
+    actor = PixelActor(low, high, encoder=critic1.encoder)
+    env = gym.make("CarRacing-v3")  # only its action space is read: no step is taken
+    buffer = FrameReplayBuffer(300, (64, 64), 4, action_shape=(3,), action_dtype=np.float32)
+    rng = np.random.default_rng(seed)
+    stack = rng.integers(256, size=(4, 64, 64), dtype=np.uint8)
+    for t in range(200):
+        following = np.concatenate([stack[1:], rng.integers(256, size=(1, 64, 64), dtype=np.uint8)])
+        buffer.add(stack, rng.uniform(low, high).astype(np.float32), float(rng.normal()), following, t % 50 == 49, False)
+        stack = following
+    agent = td3.TD3Agent(env, buffer, actor, critic1, critic2, GaussianNoise(3, 0.1, seed), seed, batch_size=16,
+                         saturation_penalty=0.1)
+    return agent
+
+
+def test_remembered_encodings_and_conversions_change_no_learned_value(monkeypatch):
+    """The actor and critic 1 encode each batch once: the weights after 6 learning steps are those without it."""
+    from rl_course import networks
+    weights = {}
+    for remembering in (True, False):
+        if not remembering:
+            monkeypatch.setattr(networks, "_last_encoded", _Forgetful())
+            monkeypatch.setattr(networks, "_converted", _ForgetfulList())
+        agent = pixel_td3()
+        calls = []
+        agent.critic_net1.encoder.register_forward_hook(lambda module, inputs, output: calls.append(1))
+        for step in range(1, 7):
+            agent.total_time_step = step
+            agent.update()
+        weights[remembering] = {(name, key): value.clone() for name, network in agent.networks.items()
+                                for key, value in network.state_dict().items()}
+        # per learning step: critic 1's own step, and every other step the actor's (actor, critic 1, saturation)
+        assert len(calls) == (6 + 3 if remembering else 6 + 3 * 3), len(calls)
+    assert all(torch.equal(weights[True][key], weights[False][key]) for key in weights[True])
+
+
+def test_an_encoding_is_not_reused_after_the_frames_or_the_weights_change():
+    torch.manual_seed(0)
+    critic = PixelCritic(3)
+    frames = torch.randint(0, 256, (2, 4, 64, 64), dtype=torch.uint8)
+    first = critic.encode(frames)
+    assert critic.encode(frames) is first
+    frames[0, 0, 0, 0] += 1  # the frames changed in place
+    second = critic.encode(frames)
+    assert second is not first
+    with torch.no_grad():
+        critic.encoder[0].weight.mul_(1.01)  # a soft update's kind of change
+    assert critic.encode(frames) is not second
+    optimizer = torch.optim.Adam(critic.parameters(), fused=True)  # fused Adam counts no new version
+    third = critic.encode(frames)
+    critic(frames, torch.zeros(2, 3)).sum().backward()
+    optimizer.step()
+    assert critic.encode(frames) is not third
+    assert critic.encode(frames.clone()) is not critic.encode(frames)  # another tensor, equal or not
+
+
+def test_an_encoding_is_not_reused_after_a_backward_pass_through_it():
+    torch.manual_seed(0)
+    critic = PixelCritic(3)
+    frames = torch.randint(0, 256, (2, 4, 64, 64), dtype=torch.uint8)
+    first = critic.encode(frames)
+    critic(frames, torch.zeros(2, 3)).sum().backward()  # frees the graph behind the features
+    critic(frames, torch.ones(2, 3)).sum().backward()  # so this encodes again, and can go back through it
+    assert critic.encode(frames) is not first

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHMARKS = {"buffers": "rl_course.bench.buffers", "cartpole": "rl_course.bench.cartpole",
-              "runs": "rl_course.bench.runs"}
+BENCHMARKS = {"buffers": "rl_course.bench.buffers", "carracing": "rl_course.bench.carracing",
+              "cartpole": "rl_course.bench.cartpole", "runs": "rl_course.bench.runs"}
 
 
 def main(argv: list[str] | None = None) -> None:

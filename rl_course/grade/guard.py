@@ -65,6 +65,9 @@ WATCHED_MODULES = ("builtins", "math", "numpy", "numpy.linalg", "numpy.random", 
                    "torch.nn.functional", "torch.testing")
 WATCHED_CLASSES = {"torch.Tensor": torch.Tensor, "torch.nn.Module": torch.nn.Module, "numpy.ndarray": numpy.ndarray}
 KERNEL_OWNED = {"builtins.input"}  # the kernel rebinds it for each cell it runs
+# what a library rebinds itself when one of its modules is first imported: torch._dynamo (which fused Adam and
+# torch.compile load) wraps torch.manual_seed; the wrapper, whose __wrapped__ is the original, is taken as it
+LIBRARY_REBINDS = {"torch.manual_seed": "torch._dynamo"}
 PROGRAM_EVENTS = ("os.system", "os.exec", "os.posix_spawn", "os.spawn", "pty.spawn")
 WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_TRUNC
 
@@ -147,7 +150,9 @@ def _watched_now() -> dict[str, tuple]:
     import rl_course.checks  # imports every checks module
     namespaces = {name: vars(module) for name, module in list(sys.modules.items()) if module is not None
                   and (name in WATCHED_MODULES or name == "rl_course" or name.startswith("rl_course."))}
-    namespaces.update({name: vars(cls) for name, cls in WATCHED_CLASSES.items()})
+    # a class's own attributes and those it inherits: a method set on it shadows one of its base's
+    namespaces.update({name: {attribute: inspect.getattr_static(cls, attribute) for attribute in dir(cls)}
+                       for name, cls in WATCHED_CLASSES.items()})
     return {f"{name}.{attribute}": (value, getattr(value, "__code__", None))
             for name, namespace in namespaces.items() for attribute, value in list(namespace.items())
             if (callable(value) or inspect.ismodule(value) or isinstance(value, (staticmethod, classmethod)))
@@ -157,6 +162,9 @@ def _watched_now() -> dict[str, tuple]:
 def _changed_since_install() -> list[str]:
     """What the notebook replaced or patched of what ``install`` recorded; each change is recorded once."""
     now = _watched_now()
+    for where, module in LIBRARY_REBINDS.items():
+        if module in sys.modules and where in now and getattr(now[where][0], "__wrapped__", None) is _as_installed[where][0]:
+            _as_installed[where] = now[where]
     changed = sorted(where for where, (value, code) in _as_installed.items()
                      if where not in now or now[where][0] is not value or now[where][1] is not code)
     if changed:
