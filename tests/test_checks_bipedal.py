@@ -38,12 +38,33 @@ def unbounded_actor(obs_dim, low, high, hidden):
     return Actor(obs_dim, 10 * low, 10 * high, hidden), Critic(obs_dim, len(low), hidden), Critic(obs_dim, len(low), hidden)
 
 
+def swapped_bounds(obs_dim, low, high, hidden):
+    return Actor(obs_dim, high, low, hidden), Critic(obs_dim, len(low), hidden), Critic(obs_dim, len(low), hidden)
+
+
+def critics_of_the_joined_row(obs_dim, low, high, hidden):  # the critic joins state and action itself
+    return (Actor(obs_dim, low, high, hidden), Critic(obs_dim + len(low), len(low), hidden),
+            Critic(obs_dim + len(low), len(low), hidden))
+
+
+def seeded_alike(obs_dim, low, high, hidden):
+    actor = Actor(obs_dim, low, high, hidden)
+    torch.manual_seed(0)
+    critic1 = Critic(obs_dim, len(low), hidden)
+    torch.manual_seed(0)  # "for reproducibility": the second critic starts as a copy of the first
+    return actor, critic1, Critic(obs_dim, len(low), hidden)
+
+
+# the mistakes the vector_networks check catches, and the phrase of its message
 @pytest.mark.parametrize("mistake, phrase", [
     (one_critic, "are one network"),
     (copied_critic, "identical weights"),
     (default_sizes, r"critic1's hidden layers are \[256, 256\]"),
-    (unbounded_actor, r"in \[-1, 1\]"),
+    (unbounded_actor, r"the actor's bounds are low=\[-10.0, -10.0, -10.0, -10.0\]"),
     (lambda obs_dim, low, high, hidden: Actor(obs_dim, low, high, hidden), r"the tuple \(actor, critic1, critic2\)"),
+    (swapped_bounds, r"the actor's bounds are low=\[1.0, 1.0, 1.0, 1.0\]"),
+    (critics_of_the_joined_row, r"critic1\(states, actions\)"),
+    (seeded_alike, "identical weights"),
 ])
 def test_network_mistakes_are_named(mistake, phrase):
     with pytest.raises(AssertionError, match=phrase):
@@ -55,10 +76,22 @@ def noisy(actor):
     return lambda observation: td3.deterministic_policy(actor)(observation) + rng.normal(0, 0.1, 4).astype(np.float32)
 
 
+def with_gradient(actor):
+    return lambda observation: actor(torch.as_tensor(observation).unsqueeze(0))[0].detach().numpy()
+
+
+def before_the_squash(actor):
+    return lambda observation: actor.raw(torch.as_tensor(observation).unsqueeze(0))[0].detach().numpy()
+
+
+# the mistakes the deterministic_policy check catches, and the phrase of its message
 @pytest.mark.parametrize("mistake, phrase", [
     (noisy, "not the actor's mu"),
     (lambda actor: (lambda observation: actor(torch.as_tensor(observation).unsqueeze(0))), "NumPy array of shape"),
     (lambda actor: actor, r"raised"),
+    (with_gradient, r"torch.no_grad\(\)"),
+    (before_the_squash, "not the actor's mu"),
+    (lambda actor: (lambda observation: td3.deterministic_policy(actor)(observation)[None]), "NumPy array of shape"),
 ])
 def test_policy_mistakes_are_named(mistake, phrase):
     with pytest.raises(AssertionError, match=phrase):
@@ -79,15 +112,40 @@ class EveryTermination(envs.FailurePenalty):
     pass
 
 
-def test_fall_penalty_mistakes_are_named():
-    with pytest.raises(AssertionError, match="check terminated too"):
-        check.fall_penalty(EveryMinus100)
-    with pytest.raises(AssertionError, match="penalise only the fall"):
-        check.fall_penalty(EveryTermination)
-    with pytest.raises(AssertionError, match="still gives -100"):
-        check.fall_penalty(lambda env, penalty: gym.Wrapper(env))
-    with pytest.raises(AssertionError, match="a gymnasium Wrapper"):
-        check.fall_penalty(lambda env, penalty: env)
+class FallPenaltyWith(gym.Wrapper):
+    """The fall penalty with switches for its classic mistakes."""
+
+    def __init__(self, env, penalty, fell=lambda reward, terminated, truncated: terminated and reward == -100.0,
+                 adds=False, flags=lambda terminated, truncated: (terminated, truncated)):
+        super().__init__(env)
+        self.penalty, self.fell, self.adds, self.flags = penalty, fell, adds, flags
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        if self.fell(reward, terminated, truncated):
+            reward = reward + self.penalty if self.adds else self.penalty
+        return observation, reward, *self.flags(terminated, truncated), info
+
+
+def fall_penalty_with(**switches):
+    return lambda env, penalty: FallPenaltyWith(env, penalty, **switches)
+
+
+# the mistakes the fall_penalty check catches, and the phrase of its message
+@pytest.mark.parametrize("mistake, phrase", [
+    (EveryMinus100, "check terminated too"),
+    (EveryTermination, "penalise only the fall"),
+    (lambda env, penalty: gym.Wrapper(env), "still gives -100"),
+    (lambda env, penalty: env, "a gymnasium Wrapper"),
+    (fall_penalty_with(fell=lambda reward, terminated, truncated: terminated and reward < 0), "penalise only the fall"),
+    (fall_penalty_with(fell=lambda reward, terminated, truncated: truncated and reward == -100.0), "still gives -100"),
+    (fall_penalty_with(adds=True), "expected"),
+    (fall_penalty_with(flags=lambda terminated, truncated: (truncated, terminated)), "keep terminated and truncated"),
+    (lambda env, penalty: FallPenaltyWith(env, -10.0), "expected"),
+])
+def test_fall_penalty_mistakes_are_named(mistake, phrase):
+    with pytest.raises(AssertionError, match=phrase):
+        check.fall_penalty(mistake)
 
 
 HYPERPARAMETERS = {"hidden": [16], "lr_actor": 1e-3, "lr_critic": 1e-3, "batch_size": 8, "buffer_size": 100,

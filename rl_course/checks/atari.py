@@ -8,7 +8,7 @@ import torch
 from torch import nn
 
 from rl_course import buffers
-from rl_course.checks._core import expect, passed, run_student
+from rl_course.checks._core import equal, expect, passed, run_student, tensors_close, tensors_equal
 from rl_course.checks._key import answer
 from rl_course.envs import make_atari
 
@@ -36,7 +36,7 @@ def frame_stack(initial_frame_stack, next_frame_stack, seed: int = 0) -> None:
     if not isinstance(stack, torch.Tensor) or tuple(stack.shape) != (1, STACK, 84, 84):
         shape = tuple(stack.shape) if isinstance(stack, torch.Tensor) else type(stack).__name__
         raise AssertionError(f"{name}: initial_frame_stack must return a tensor of shape (1, 4, 84, 84), got {shape}")
-    if not np.array_equal(stack[0].numpy(), expected[0]):
+    if not equal(stack[0].numpy(), expected[0]):
         raise AssertionError(f"{name}: at reset every slot of the stack holds the reset frame")
     for t, frame in enumerate(frames[1:], start=1):
         previous = stack.clone()
@@ -45,15 +45,18 @@ def frame_stack(initial_frame_stack, next_frame_stack, seed: int = 0) -> None:
             shape = tuple(new.shape) if isinstance(new, torch.Tensor) else type(new).__name__
             raise AssertionError(f"{name}: next_frame_stack must return shape (1, 4, 84, 84), got {shape}; "
                                  "concatenate along dim=1, the frame axis")
-        if not torch.equal(stack, previous):
+        if not tensors_equal(stack, previous):
             raise AssertionError(f"{name}: next_frame_stack changed the previous stack in place; the replay "
                                  "memory still holds it as the observation, so build a new tensor")
         got, want = new[0].numpy(), expected[t]
-        if not np.array_equal(got, want):
-            if np.array_equal(got[0], frame) and np.array_equal(got[1:], expected[t - 1][:-1]):
+        if not equal(got, want):
+            if equal(got, expected[t - 1]):
+                raise AssertionError(f"{name}: after step {t} the stack is the previous one; drop its oldest frame "
+                                     "(stack[:, 1:]) and append the new frame")
+            if equal(got[0], frame) and equal(got[1:], expected[t - 1][:-1]):
                 raise AssertionError(f"{name}: the newest frame is put first; it goes last (index -1), the "
                                      "oldest drops out at index 0")
-            if np.array_equal(got[:-1], expected[t - 1][:-1]):
+            if equal(got[:-1], expected[t - 1][:-1]):
                 raise AssertionError(f"{name}: it keeps the first k-1 frames and overwrites the newest; drop the "
                                      "oldest (stack[:, 1:]) and append the new frame")
             raise AssertionError(f"{name}: after step {t} the stack differs from gymnasium's FrameStackObservation")
@@ -78,9 +81,11 @@ def nature_cnn(network_class, seed: int = 0) -> None:
     if kinds != [kind for kind, _, _ in EXPECTED_SHAPES]:
         raise AssertionError(f"{name}: expected three Conv2d then two Linear layers (Mnih et al. 2015), "
                              f"found {kinds}")
-    outputs = {}
-    hooks = [m.register_forward_hook(lambda module, args, out, n=n: outputs.__setitem__(n, tuple(out.shape[1:])))
+    inputs, outputs = {}, {}  # each layer's, copied: an in-place ReLU after a layer would change its output
+    hooks = [m.register_forward_pre_hook(lambda module, args, n=n: inputs.__setitem__(n, args[0].detach().clone()))
              for n, m in layers]
+    hooks += [m.register_forward_hook(lambda module, args, out, n=n: outputs.__setitem__(n, out.detach().clone()))
+              for n, m in layers]
     frames = torch.randint(0, 256, (2, STACK, 84, 84), dtype=torch.uint8, generator=torch.Generator().manual_seed(seed))
     try:
         q_values = run_student(network, frames)
@@ -88,29 +93,28 @@ def nature_cnn(network_class, seed: int = 0) -> None:
         for hook in hooks:
             hook.remove()
     for (layer_name, _), (kind, shape, what) in zip(layers, EXPECTED_SHAPES):
-        got = outputs.get(layer_name)
+        got = tuple(outputs[layer_name].shape[1:]) if layer_name in outputs else None
         if got != shape:
             raise AssertionError(f"{name}: layer {layer_name!r} ({kind}) outputs {got}, expected {shape}: {what}")
     if not isinstance(q_values, torch.Tensor) or tuple(q_values.shape) != (2, 6):
         raise AssertionError(f"{name}: the network must return (batch, n_actions) = (2, 6)")
-    first_input = {}
-    hook = layers[0][1].register_forward_pre_hook(lambda module, args: first_input.__setitem__("x", args[0]))
-    with torch.no_grad():
-        network(frames)
-    hook.remove()
-    if not first_input["x"].is_floating_point() or first_input["x"].max() > 1.0:
+    first_input = inputs[layers[0][0]]
+    if not first_input.is_floating_point() or first_input.max() > 1.0:
         raise AssertionError(f"{name}: uint8 frames must be scaled to [0, 1] inside the network (frames / 255), so "
                              "the replay memory can keep them as uint8")
+    for (previous, module), (following, _) in zip(layers, layers[1:]):
+        if not tensors_close(inputs[following].flatten(start_dim=1), torch.relu(outputs[previous]).flatten(start_dim=1),
+                             atol=1e-6):
+            raise AssertionError(f"{name}: layer {previous!r} ({type(module).__name__}) is not followed by a ReLU "
+                                 f"(the input of {following!r} is not ReLU of its output); put a ReLU after each "
+                                 "convolution and after the 512-unit layer")
+    if not tensors_equal(q_values.detach(), outputs[layers[-1][0]]):
+        raise AssertionError(f"{name}: return the last layer's output as it is, the Q-values, which can be negative: "
+                             "no ReLU (or anything else) after it")
     n_parameters = sum(p.numel() for p in network.parameters())
     nature = (4 * 32 * 8 * 8 + 32) + (32 * 64 * 4 * 4 + 64) + (64 * 64 * 3 * 3 + 64) + (3136 * 512 + 512) + (512 * 6 + 6)
     if n_parameters != nature:
         raise AssertionError(f"{name}: {n_parameters:,} parameters; the Nature network for 6 actions has {nature:,}")
-    with torch.no_grad():
-        a, b = (torch.randint(0, 128, (2, STACK, 84, 84), dtype=torch.uint8) for _ in range(2))
-        linear_guess = network(a) + network(b) - network(torch.zeros_like(a))
-        if torch.allclose(network(a + b), linear_guess, atol=1e-4):
-            raise AssertionError(f"{name}: the network is linear; put a ReLU after each convolution and after "
-                                 "the 512-unit layer")
     passed(name, "32x8s4, 64x4s2, 64x3s1, 3136 -> 512 -> n_actions, uint8 scaled inside")
 
 
@@ -151,7 +155,7 @@ def stack_window(student, seed: int = 0) -> None:
     expect(window, key["expected"], what=name, mistakes=key["mistakes"])
     frames = buffer.frames[window % buffer.capacity]
     for (observation, next_observation), rebuilt in zip(expected_stacks, frames):
-        if not (np.array_equal(rebuilt[:-1], observation) and np.array_equal(rebuilt[1:], next_observation)):
+        if not (equal(rebuilt[:-1], observation) and equal(rebuilt[1:], next_observation)):
             raise AssertionError(f"{name}: the rebuilt stacks differ from gymnasium's FrameStackObservation")
     episode_starts = int(np.sum(newest - STACK < starts))
     passed(name, f"{len(newest)} stored Pong transitions rebuilt exactly as gymnasium's stacks, "

@@ -11,8 +11,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from rl_course.checks._core import passed, run_student
+from rl_course.checks._core import close, equal, passed, run_student, tensors_equal
 from rl_course.checks._key import answer
+from rl_course.checks.td3 import noted_gradients
 from rl_course.networks import Actor, Critic
 
 OBS_DIM, LOW, HIGH = 24, -np.ones(4, dtype=np.float32), np.ones(4, dtype=np.float32)  # BipedalWalker
@@ -38,14 +39,21 @@ def vector_networks(student, seed: int = 0) -> None:
                                  "through, (400, 300) as in Fujimoto et al. (2018)")
     if critic1 is critic2:
         raise AssertionError(f"{name}: critic1 and critic2 are one network; TD3 needs two, built separately")
-    if all(torch.equal(a, b) for a, b in zip(critic1.parameters(), critic2.parameters())):
+    if all(tensors_equal(a, b) for a, b in zip(critic1.parameters(), critic2.parameters())):
         raise AssertionError(f"{name}: the critics start with identical weights (a copy?); initialise each on its "
                              "own, so their errors differ and the min of the two can cancel overestimation")
+    bounds = actor.action_low.tolist(), actor.action_high.tolist()
+    if bounds != (LOW.tolist(), HIGH.tolist()):
+        raise AssertionError(f"{name}: the actor's bounds are low={bounds[0]}, high={bounds[1]}; give it the "
+                             "action bounds, Actor(obs_dim, action_low, action_high, hidden), low first")
     states = torch.randn(64, OBS_DIM, generator=torch.Generator().manual_seed(seed))
-    actions = actor(states)
-    if actions.shape != (64, 4) or (actions.abs() > 1 + 1e-6).any():
-        raise AssertionError(f"{name}: the actor must map (batch, 24) to actions (batch, 4) in [-1, 1]; give it the "
-                             "action bounds")
+    actions = run_student(actor, states)
+    for label, critic in (("critic1", critic1), ("critic2", critic2)):
+        try:
+            critic(states, actions)
+        except ValueError as error:  # the critic's own message says which input has the wrong width
+            raise AssertionError(f"{name}: {label}(states, actions) raised ValueError: {error}; build "
+                                 "Critic(obs_dim, action_dim, hidden), it joins state and action itself") from error
     passed(name, "an actor and two separately initialised critics, 400-300 each")
 
 
@@ -62,6 +70,7 @@ def deterministic_policy(student, seed: int = 0) -> None:
     actor, observation = policy_inputs(seed)
     key = answer("bipedal.deterministic_policy", seed=seed)
     policy = run_student(student, actor)
+    with_gradient = noted_gradients(actor)
     if not callable(policy):
         raise AssertionError(f"{name}: return a function observation -> action")
     action = run_student(policy, observation)
@@ -69,11 +78,14 @@ def deterministic_policy(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: the policy must return a NumPy array of shape (4,), one action, got "
                              f"{getattr(action, 'shape', type(action).__name__)}; drop the batch dimension with [0] "
                              "and convert with .numpy()")
-    if not np.allclose(action, key["mu"], atol=1e-6):
+    if not close(action, key["mu"], atol=1e-6):
         raise AssertionError(f"{name}: the action is not the actor's mu(s); evaluation runs the policy itself, "
                              "without exploration noise")
-    if not np.array_equal(action, run_student(policy, observation)):
+    if not equal(action, run_student(policy, observation)):
         raise AssertionError(f"{name}: two calls on the same observation gave different actions; no noise here")
+    if any(with_gradient):
+        raise AssertionError(f"{name}: run the actor under torch.no_grad(): evaluation needs no gradient, and "
+                             "building one at every step is slow")
     passed(name, "mu(s) as a NumPy action, the same every call")
 
 
@@ -82,7 +94,9 @@ class _ScriptedWalker(gym.Env):
 
     observation_space = gym.spaces.Box(-1, 1, (1,), dtype=np.float32)
     action_space = gym.spaces.Box(-1, 1, (4,), dtype=np.float32)
-    SCRIPT = [(0.3, False, False), (-100.0, True, False), (1.5, True, False), (-0.2, False, True), (-100.0, False, True)]
+    SCRIPT = [(0.3, False, False), (-100.0, True, False), (1.5, True, False), (-0.4, True, False), (-0.2, False, True),
+              (-100.0, False, True)]  # a step, a fall, two finishes (the second cost more torque than it gained),
+    # a time limit, and a -100 that the time limit cut
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -103,16 +117,19 @@ def fall_penalty(student, seed: int = 0) -> None:
     if not isinstance(env, gym.Wrapper):
         raise AssertionError(f"{name}: make it a gymnasium Wrapper around env")
     env.reset(seed=seed)
-    rewards = [run_student(env.step, env.action_space.sample())[1] for _ in _ScriptedWalker.SCRIPT]
-    expected = [0.3, penalty, 1.5, -0.2, -100.0]
+    steps = [run_student(env.step, env.action_space.sample()) for _ in _ScriptedWalker.SCRIPT]
+    rewards = [step[1] for step in steps]
+    expected = [0.3, penalty, 1.5, -0.4, -0.2, -100.0]
     if rewards[1] == -100.0:
         raise AssertionError(f"{name}: the fall still gives -100; replace the reward of a terminating -100 step "
                              "by the penalty")
-    if rewards[2] != 1.5:
-        raise AssertionError(f"{name}: reaching the far end also terminates, with an ordinary reward; penalise only "
-                             "the fall (reward exactly -100)")
-    if rewards[4] != -100.0:
+    if rewards[2:4] != [1.5, -0.4]:
+        raise AssertionError(f"{name}: reaching the far end also terminates, with an ordinary reward (here 1.5, then "
+                             "-0.4); penalise only the fall (reward exactly -100)")
+    if rewards[5] != -100.0:
         raise AssertionError(f"{name}: a -100 that does not terminate is no fall; check terminated too")
+    if [step[2:4] for step in steps] != [(terminated, truncated) for _, terminated, truncated in _ScriptedWalker.SCRIPT]:
+        raise AssertionError(f"{name}: keep terminated and truncated as the environment returns them, in that order")
     if rewards != expected:
         raise AssertionError(f"{name}: rewards {rewards} on the scripted steps, expected {expected}")
     passed(name, "the fall's -100 becomes the penalty; other rewards, the finish and time limits unchanged")
@@ -137,7 +154,7 @@ def saved_agent_round_trip(agent) -> None:
         agent.load(path)
     for network_name, network in agent.networks.items():
         for key, value in network.state_dict().items():
-            if not torch.equal(value, saved[network_name][key]):
+            if not tensors_equal(value, saved[network_name][key]):
                 raise AssertionError(f"{name}: {network_name}.{key} did not load back as saved")
     passed(name, f"{len(saved)} networks ({', '.join(saved)}) load back bit for bit, each from its own entry")
 

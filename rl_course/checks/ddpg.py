@@ -9,9 +9,9 @@ import numpy as np
 import torch
 
 from rl_course import networks
-from rl_course.checks._core import close, expect, passed, run_student
+from rl_course.checks._core import close, equal, expect, passed, run_student, tensors_equal
 from rl_course.checks._key import answer
-from rl_course.checks.dqn import make_batch
+from rl_course.checks.dqn import check_batch_unchanged, copy_of, make_batch
 
 
 def squash_inputs(seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -40,7 +40,8 @@ def squash_to_bounds(student, seed: int = 0) -> None:
     if close(actions.detach().numpy(), key["clamped"], atol=1e-5):
         raise AssertionError(f"{name}: clamping has zero gradient outside the bounds, so a saturated actor "
                              "stops learning; squash with tanh, then map [-1, 1] onto [low, high]")
-    expect(actions.detach().numpy(), key["expected"], what=name, atol=1e-5)
+    expect(actions.detach().numpy(), key["expected"], what=name, atol=1e-5, mistakes={
+        "squashes with a sigmoid; tanh(raw) in [-1, 1], then map -1 to low and +1 to high": key["sigmoid"]})
     passed(name, "tanh, then an affine map onto [low, high], with gradient")
 
 
@@ -93,6 +94,12 @@ def critic_value(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: return one value per row, shape (6,), got {shape}; .squeeze(1) the "
                              "body's (batch, 1) output")
     expect(q.detach().numpy(), key["expected"], what=name, atol=1e-6, mistakes=key["mistakes"])
+    one = run_student(student, body, observations[:1], actions[:1])
+    if not isinstance(one, torch.Tensor) or one.shape != (1,):
+        shape = tuple(one.shape) if isinstance(one, torch.Tensor) else type(one).__name__
+        raise AssertionError(f"{name}: on a batch of one it returned shape {shape}, expected (1,); .squeeze(1) drops "
+                             "the body's last dimension only, .squeeze() the batch dimension too")
+    expect(one.detach().numpy(), key["expected"][:1], what=f"{name} on a batch of one", atol=1e-6)
     passed(name, "Q(s, a) from the concatenated [state, action] row")
 
 
@@ -117,7 +124,10 @@ def ddpg_target(student, seed: int = 0) -> None:
     """Check ``ddpg_target(batch, target_actor, target_critic, gamma) -> (batch,)``."""
     name = "ddpg_target"
     key = answer("ddpg.ddpg_target", seed=seed)
-    got = run_student(student, *target_inputs(seed))
+    batch, *networks = target_inputs(seed)
+    before = copy_of(batch)
+    got = run_student(student, batch, *networks)
+    check_batch_unchanged(name, batch, before)
     if not isinstance(got, torch.Tensor) or got.shape != (12,):
         raise AssertionError(f"{name}: return a tensor of shape (12,), one target per transition")
     if got.requires_grad:
@@ -142,9 +152,10 @@ def actor_loss(student, seed: int = 0) -> None:
     if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
         raise AssertionError(f"{name}: return the loss as a scalar tensor (take the mean over the batch)")
     expect(loss.item(), key["expected"], what=name, atol=1e-5, mistakes=key["mistakes"])
-    actor.zero_grad()
-    loss.backward()
-    if all(p.grad is None or not p.grad.any() for p in actor.parameters()):
+    if loss.requires_grad:
+        actor.zero_grad()
+        loss.backward()
+    if not loss.requires_grad or all(p.grad is None or not p.grad.any() for p in actor.parameters()):
         raise AssertionError(f"{name}: no gradient reaches the actor; do not detach mu(s) or compute it under no_grad")
     passed(name, "-mean Q(s, mu(s)), with gradient into the actor")
 
@@ -171,11 +182,15 @@ def soft_update(student, seed: int = 0) -> None:
     if returned is not None and returned is not target:
         raise AssertionError(f"{name}: update the target in place (e.g. target_param.data.copy_(...)); a new "
                              "network returned is lost")
-    if any(not torch.equal(v, before_source[k]) for k, v in source.state_dict().items()):
+    if any(not tensors_equal(v, before_source[k]) for k, v in source.state_dict().items()):
         raise AssertionError(f"{name}: it changed the source (online) network; only the target moves")
     got = flat_state(target.state_dict())
-    if np.array_equal(got, flat_state(before_target)):
+    if equal(got, flat_state(before_target)):
         raise AssertionError(f"{name}: the target did not change; update its parameters in place")
+    for parameter_name, value in target.state_dict().items():
+        if tensors_equal(value, before_target[parameter_name]):
+            raise AssertionError(f"{name}: the target's {parameter_name} did not move; update every parameter "
+                                 "(is a return inside the loop?)")
     expect(got, key["expected"], what=name, atol=1e-6, mistakes=key["mistakes"])
     if any(p.requires_grad for p in target.parameters()):
         raise AssertionError(f"{name}: the target's parameters now require gradients; update them under "
@@ -194,5 +209,11 @@ def ou_step(student, seed: int = 0) -> None:
     got = run_student(student, state.copy(), theta, mu, sigma, dt, np.random.default_rng(seed))
     if np.shape(got) != state.shape:
         raise AssertionError(f"{name}: return the next state, shape {state.shape}")
+    np.random.seed(seed + 1)
+    first = run_student(student, state.copy(), theta, mu, sigma, dt, np.random.default_rng(seed + 2))
+    np.random.seed(seed + 3)
+    if not equal(first, run_student(student, state.copy(), theta, mu, sigma, dt, np.random.default_rng(seed + 2))):
+        raise AssertionError(f"{name}: draw the noise from the rng argument (rng.normal), not from np.random, so "
+                             "that a seeded run is repeatable")
     expect(got, key["expected"], what=name, atol=1e-9, mistakes=key["mistakes"])
     passed(name, "x + theta (mu - x) dt + sigma sqrt(dt) N(0, 1)")

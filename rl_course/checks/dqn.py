@@ -9,7 +9,7 @@ import torch
 from torch import nn
 
 from rl_course.buffers import Batch
-from rl_course.checks._core import expect, passed, run_student
+from rl_course.checks._core import close, equal, expect, passed, run_student, tensors_equal
 from rl_course.checks._key import answer
 from rl_course.networks import QNetwork
 
@@ -57,7 +57,7 @@ def epsilon_greedy_action(student, seed: int = 0) -> None:
         chosen = [run_student(student, q_net, observations[0], epsilon, generator) for _ in range(n)]
         return np.bincount(chosen, minlength=3) / n
 
-    mixed = frequencies(0.3)
+    mixed, uniform = frequencies(0.3), frequencies(1.0)
     best = int(greedy[0])
     if abs(mixed[best] - (0.3 + 0.7 / 3)) < 0.03:
         raise AssertionError(f"{name}: epsilon is the probability of exploring, not of acting greedily "
@@ -67,17 +67,20 @@ def epsilon_greedy_action(student, seed: int = 0) -> None:
     if list(actions) != list(greedy):
         raise AssertionError(f"{name}: with epsilon=0 it must pick argmax_a Q(s, a) for each observation; it "
                              f"disagreed on {int(np.sum(np.array(actions) != greedy))} of 20")
+    if uniform.min() == 0:
+        raise AssertionError(f"{name}: with epsilon=1 it never chose action {int(uniform.argmin())}; draw the random "
+                             "action from all q_net.n_actions actions")
     if abs(mixed[best] - (0.7 + 0.3 / 3)) > 0.03:
         raise AssertionError(f"{name}: with epsilon=0.3 and 3 actions the greedy action should be chosen with "
                              f"probability 0.7 + 0.3/3 = 0.8, got {mixed[best]:.3f}")
-    if np.abs(frequencies(1.0) - 1 / 3).max() > 0.03:
+    if np.abs(uniform - 1 / 3).max() > 0.03:
         raise AssertionError(f"{name}: with epsilon=1 every action should be equally likely")
     np.random.seed(seed + 1)
     torch.manual_seed(seed + 1)
     first = frequencies(0.5, n=300, generator_seed=seed + 2)
     np.random.seed(seed + 3)
     torch.manual_seed(seed + 3)
-    if not np.array_equal(first, frequencies(0.5, n=300, generator_seed=seed + 2)):
+    if not equal(first, frequencies(0.5, n=300, generator_seed=seed + 2)):
         raise AssertionError(f"{name}: draw random numbers from the rng argument (not np.random, random or "
                              "torch), so that a seeded run is repeatable")
     passed(name, "greedy on Q(s, .) without gradient, explores with probability epsilon")
@@ -89,6 +92,19 @@ def acting_inputs(seed: int, cls=QNetwork) -> tuple[nn.Module, np.ndarray]:
 
 
 # ----------------------------------------------------------------- targets
+def copy_of(batch: Batch) -> Batch:
+    """A copy of every tensor of ``batch``: what it held before a student's function could write into it."""
+    return Batch(**{field: value.clone() for field, value in vars(batch).items()})
+
+
+def check_batch_unchanged(name: str, batch: Batch, before: Batch) -> None:
+    """Refuse a target that wrote into the batch it was given (``targets = batch.rewards; targets += ...``)."""
+    for field, value in vars(before).items():
+        if not tensors_equal(getattr(batch, field), value):
+            raise AssertionError(f"{name}: it changed the batch's {field} in place (targets = batch.{field} is no "
+                                 f"copy, and += writes into it); compute a new tensor: batch.{field} + ...")
+
+
 def _check_target(student_target, expected, name, mistakes, batch_size):
     if not isinstance(student_target, torch.Tensor):
         raise AssertionError(f"{name}: return a torch tensor of shape ({batch_size},), got {type(student_target).__name__}")
@@ -114,7 +130,10 @@ def td_target(student, seed: int = 0) -> None:
     name = "td_target"
     for size in (12, 1):
         key = answer("dqn.td_target", seed=seed, size=size)
-        got = run_student(student, *target_inputs(seed, size, double=False))
+        batch, *networks = target_inputs(seed, size, double=False)
+        before = copy_of(batch)
+        got = run_student(student, batch, *networks)
+        check_batch_unchanged(f"{name} (batch of {size})", batch, before)
         _check_target(got, key["expected"], f"{name} (batch of {size})", key["mistakes"], size)
     passed(name, "r + gamma (1 - terminated) max Q_target(s', .), bootstraps through truncation, no gradient")
 
@@ -123,7 +142,10 @@ def double_dqn_target(student, seed: int = 0) -> None:
     """Check ``double_dqn_target(batch, q_net, target_q_net, gamma) -> (batch,)``."""
     name = "double_dqn_target"
     key = answer("dqn.double_dqn_target", seed=seed, size=30)
-    got = run_student(student, *target_inputs(seed, 30, double=True))
+    batch, *networks = target_inputs(seed, 30, double=True)
+    before = copy_of(batch)
+    got = run_student(student, batch, *networks)
+    check_batch_unchanged(name, batch, before)
     _check_target(got, key["expected"], name, key["mistakes"], 30)
     passed(name, "online network chooses a', target network values it")
 
@@ -156,14 +178,17 @@ def dqn_update(student, seed: int = 0) -> None:
     student_net = copy.deepcopy(q_net)
     loss = run_student(student, student_net, fresh_sgd(student_net), batch, targets.clone(), max_grad_norm)
     after = flat_parameters(student_net)
-    if np.array_equal(after, flat_parameters(q_net)):
+    if equal(after, flat_parameters(q_net)):
         raise AssertionError(f"{name}: the Q-network did not change; call loss.backward() and optimizer.step()")
-    matches_mse = np.allclose(after, key["mse"], atol=1e-6)
+    matches_mse = close(after, key["mse"], atol=1e-6)
     if not matches_mse:
         expect(after, key["huber"], what=f"{name}: the weights after one step", atol=1e-6, mistakes=key["mistakes"])
     if not isinstance(loss, float):
         raise AssertionError(f"{name}: return the loss as a Python float (loss.item()), got {type(loss).__name__}")
-    expect(loss, key["mse_loss"] if matches_mse else key["huber_loss"], what=f"{name}'s returned loss", atol=1e-5)
+    loss_name = "mse" if matches_mse else "huber"
+    expect(loss, key[f"{loss_name}_loss"], what=f"{name}'s returned loss", atol=1e-5, mistakes={
+        "sums the loss over the batch; take its mean (the default reduction), so that the step size does not grow "
+        "with the batch": key[f"{loss_name}_sum"]})
     passed(name, "zero_grad, backward, clipped gradient, step on the TD error of the actions taken")
 
 
@@ -177,14 +202,14 @@ def hard_update(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: update the target network in place (target.load_state_dict(...)); "
                              "a new network returned is lost when the caller keeps its old target")
     for key, value in source.state_dict().items():
-        if not torch.equal(value, source_before[key]):
+        if not tensors_equal(value, source_before[key]):
             raise AssertionError(f"{name}: it changed the source (online) network; copy source -> target")
     for key, value in target.state_dict().items():
-        if not torch.equal(value, source_before[key]):
+        if not tensors_equal(value, source_before[key]):
             raise AssertionError(f"{name}: the target's {key} differs from the source's; copy every weight")
     with torch.no_grad():
         next(source.parameters()).add_(1.0)
-    if torch.equal(next(source.parameters()), next(target.parameters())):
+    if tensors_equal(next(source.parameters()), next(target.parameters())):
         raise AssertionError(f"{name}: the target shares its tensors with the source, so it follows every "
                              "step of the online network; copy the values (load_state_dict)")
     passed(name, "the target is an independent copy of the online network")

@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 
 from rl_course import tabular
-from rl_course.checks._core import expect, passed, run_student
+from rl_course.checks._core import close, equal, expect, passed, run_student
 from rl_course.checks._key import answer
 
 
@@ -25,7 +25,7 @@ def epsilon_greedy(student, seed: int = 0) -> None:
 
     given = q_values.copy()
     run_student(student, given, 0.5, rng)
-    if not np.array_equal(given, q_values):
+    if not equal(given, q_values):
         raise AssertionError(f"{name}: it changed q_values; choosing an action must not modify the Q-table")
 
     def frequencies(values, epsilon, n=20_000, generator_seed=seed):
@@ -69,7 +69,7 @@ def epsilon_greedy(student, seed: int = 0) -> None:
     first = frequencies(q_values, 0.5, n=200, generator_seed=seed + 2)
     np.random.seed(seed + 3)
     second = frequencies(q_values, 0.5, n=200, generator_seed=seed + 2)
-    if not np.array_equal(first, second):
+    if not equal(first, second):
         raise AssertionError(f"{name}: draw random numbers from the rng argument, not from np.random or "
                              "random, so that a seeded run is repeatable")
     passed(name, "greedy, ties at random, explores with probability epsilon")
@@ -160,12 +160,15 @@ def _check_update(student, name: str, seed: int, with_next_action: bool) -> None
         s, a = args["state"], args["action"]
         where = (f"on the transition s={s}, a={a}, r={args['reward']:.3f}, s'={args['next_state']}, "
                  f"terminated={args['terminated']}")
-        if np.array_equal(student_table, q_table):
+        if equal(student_table, q_table) and args["terminated"]:
+            raise AssertionError(f"{name}: Q(s, a) did not move {where}; on a terminal transition the target "
+                                 "is just the reward, and Q(s, a) still moves a step alpha towards it")
+        if equal(student_table, q_table):
             raise AssertionError(f"{name}: q_table was not changed {where}; update it in place "
                                  "(q_table[state, action] += ...), do not build a new table")
         others = np.ones_like(q_table, dtype=bool)
         others[s, a] = False
-        if not np.array_equal(student_table[others], q_table[others]):
+        if not equal(student_table[others], q_table[others]):
             raise AssertionError(f"{name}: it changed entries other than Q(state, action) {where}")
         got.append(student_table[s, a])
     old, alphas = key["old"], key["alphas"]
@@ -179,6 +182,8 @@ def _check_update(student, name: str, seed: int, with_next_action: bool) -> None
     expect(got_errors, key["errors"], what=f"{name}: the returned TD error", mistakes={
         "returns alpha * TD error; return the TD error itself": alphas * key["errors"],
         "returns the new Q(s, a); return the TD error": key["updated"],
+        "returns the TD error after the update (target - new Q(s, a)); return the one that the update used":
+            (1 - alphas) * key["errors"],
     })
 
 
@@ -255,10 +260,42 @@ class EndlessReward(gym.Env):
         return 0, 1.0, False, False, {}
 
 
+class EpisodeRules(gym.Wrapper):
+    """Notes the seed of every reset, and refuses a step after the episode has ended.
+
+    The check's environments are deterministic, so only the notes show a reset
+    without its seed; and a loop that ignores ``truncated`` would step an endless
+    episode forever instead of failing.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.reset_seeds, self.ended = [], True
+
+    def reset(self, *, seed=None, options=None):
+        self.reset_seeds.append(seed)
+        self.ended = False
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        if self.ended:
+            raise AssertionError("env.step() after the episode ended (or before the first reset): an episode ends "
+                                 "when terminated or truncated, done = terminated or truncated")
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        self.ended = terminated or truncated
+        return observation, reward, terminated, truncated, info
+
+
+def _check_reset_seeds(name: str, env: EpisodeRules, seed: int, n_episodes: int) -> None:
+    if env.reset_seeds != [seed + episode for episode in range(n_episodes)]:
+        raise AssertionError(f"{name}: reset episode i with env.reset(seed=seed + episode), so that a run on a random "
+                             f"environment is repeatable; the resets got seeds {env.reset_seeds[:4]}...")
+
+
 def train_q_learning(student, seed: int = 0) -> None:
     """Check ``train_q_learning(env, n_episodes, alpha, gamma, epsilon_at, seed) -> (q_table, returns)``."""
     name = "train_q_learning"
-    corridor = gym.wrappers.TimeLimit(Corridor(), max_episode_steps=30)
+    corridor = EpisodeRules(gym.wrappers.TimeLimit(Corridor(), max_episode_steps=30))
     called = []
 
     def epsilon_at(episode):
@@ -277,12 +314,16 @@ def train_q_learning(student, seed: int = 0) -> None:
     if sorted(set(called)) != list(range(300)):
         raise AssertionError(f"{name}: call epsilon_at(episode) for every episode 0..n_episodes-1 and use "
                              "it as the exploration rate")
+    _check_reset_seeds(name, corridor, seed, 300)
+    if not q_table.any():
+        raise AssertionError(f"{name}: the Q-table is still all zeros after 300 episodes: the agent never reached the "
+                             "goal; choose each action with epsilon_greedy(q_table[state], epsilon, rng), which explores")
     if not q_table[1:].any():
         raise AssertionError(f"{name}: only the start state's Q-values changed; after each step the next "
                              "state becomes the current one (state = next_state)")
     if q_table[4].any():
-        raise AssertionError(f"{name}: the terminal state's Q-values changed; never update from a state "
-                             "after the episode has ended")
+        raise AssertionError(f"{name}: the terminal state's Q-values are not 0; start from a Q-table of zeros "
+                             "(np.zeros) and never update from a state after the episode has ended")
     optimal = tabular.value_iteration(Corridor(), gamma=0.9)[:4]
     expect(q_table[:4], optimal, atol=0.02,
            what=f"{name}: after 300 episodes on a 5-state corridor (gamma=0.9) Q should be close to Q*")
@@ -290,9 +331,9 @@ def train_q_learning(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: returns[episode] must be the sum of the episode's rewards (0 or 1 "
                              f"here, mostly 1 once learned); got values {np.unique(returns)[:5]}")
 
-    endless = gym.wrappers.TimeLimit(EndlessReward(), max_episode_steps=5)
+    endless = EpisodeRules(gym.wrappers.TimeLimit(EndlessReward(), max_episode_steps=5))
     q_table, returns = run_student(student, endless, 200, 0.5, 0.5, lambda episode: 0.5, seed)
-    if not np.allclose(returns, 5.0):
+    if not close(returns, np.full(200, 5.0)):
         raise AssertionError(f"{name}: with reward 1 per step and a 5-step time limit every return is 5, "
                              f"got {np.unique(returns)[:5]}")
     if np.asarray(q_table).min() < 1.9:
@@ -300,7 +341,7 @@ def train_q_learning(student, seed: int = 0) -> None:
                              "`terminated or truncated`) to the update, so truncated episodes still bootstrap")
 
     again = [run_student(student, corridor, 50, 0.5, 0.9, lambda episode: 0.5, seed + 1) for _ in range(2)]
-    if not all(np.array_equal(a, b) for a, b in zip(*again)):
+    if not all(equal(a, b) for a, b in zip(*again)):
         raise AssertionError(f"{name}: two runs with the same seed differ; draw every random number from "
                              "rng = np.random.default_rng(seed) and reset episode i with seed + i")
     passed(name, "converges to Q* on a corridor, bootstraps through time limits, repeatable")
@@ -328,6 +369,7 @@ def train_sarsa(student, seed: int = 0) -> None:
             called.append(episode)
             return 0.3
 
+        env = EpisodeRules(env)
         result = run_student(student, env, n_episodes, alpha, gamma, epsilon_at, seed)
         if not (isinstance(result, tuple) and len(result) == 2):
             raise AssertionError(f"{name}: return the pair (q_table, returns), got {type(result).__name__}")
@@ -338,6 +380,7 @@ def train_sarsa(student, seed: int = 0) -> None:
                                  f"({n_episodes},), got {q_table.shape} and {returns.shape}")
         if sorted(set(called)) != list(range(n_episodes)):
             raise AssertionError(f"{name}: call epsilon_at(episode) for every episode 0..n_episodes-1 and use it")
+        _check_reset_seeds(name, env, seed, n_episodes)
         expect(q_table, expected["q_table"], atol=1e-9, mistakes=expected["mistakes"],
                what=f"{name}: the Q-table after {n_episodes} episodes {where} (epsilon 0.3, seed {seed}; choose "
                     "the first action right after the reset, each next action right after env.step, both with "

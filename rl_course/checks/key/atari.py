@@ -20,4 +20,6 @@ def stack_window(seed: int) -> dict:
             np.maximum(newest[:, None] + offsets, starts[:, None])[:, ::-1],
         "is one frame late: the window ends at the newest frame, newest - k .. newest":
             np.maximum(newest[:, None] + offsets + 1, starts[:, None]),
+        "is one frame early: the window ends at the newest frame, newest - k .. newest":
+            np.maximum(newest[:, None] + offsets - 1, starts[:, None]),
     }}

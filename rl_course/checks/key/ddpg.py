@@ -9,14 +9,15 @@ import torch
 from rl_course import ddpg, networks, noise
 from rl_course.checks.ddpg import (OU_INPUTS, actor_loss_inputs, critic_inputs, flat_state, soft_update_inputs,
                                    squash_edge_inputs, squash_inputs, target_inputs)
-from rl_course.checks.key.dqn import masking_mistakes
+from rl_course.checks.key.dqn import CURRENT_OBSERVATIONS, masking_mistakes
 
 
 def squash_to_bounds(seed: int) -> dict:
     raw, low, high = squash_inputs(seed)
     with torch.no_grad():
         return {"expected": networks.squash_to_bounds(raw, low, high).numpy(),
-                "tanh_times_high": (torch.tanh(raw) * high).numpy(), "clamped": torch.clamp(raw, low, high).numpy()}
+                "tanh_times_high": (torch.tanh(raw) * high).numpy(), "clamped": torch.clamp(raw, low, high).numpy(),
+                "sigmoid": (low + torch.sigmoid(raw) * (high - low)).numpy()}
 
 
 def squash_to_bounds_edge_cases(seed: int) -> list:
@@ -37,9 +38,11 @@ def ddpg_target(seed: int) -> dict:
     with torch.no_grad():
         next_q = target_critic(batch.next_observations, target_actor(batch.next_observations))
         stored = target_critic(batch.next_observations, batch.actions)
+        current = target_critic(batch.observations, target_actor(batch.observations))
     mistakes = {message: wrong.numpy() for message, wrong in masking_mistakes(batch, next_q, gamma).items()}
     mistakes["uses the stored action a; the target values the target actor's action mu'(s') in s'"] = (
         batch.rewards + gamma * (1 - batch.terminated) * stored).numpy()
+    mistakes[CURRENT_OBSERVATIONS] = (batch.rewards + gamma * (1 - batch.terminated) * current).numpy()
     return {"expected": ddpg.ddpg_target(batch, target_actor, target_critic, gamma).numpy(), "mistakes": mistakes}
 
 
@@ -72,4 +75,7 @@ def ou_step(seed: int) -> dict:
         "scales the noise by dt; Brownian increments grow with sqrt(dt)": state + drift + sigma * dt * draw,
         "the drift pushes away from mu; it is theta (mu - x) dt": state - drift + sigma * np.sqrt(dt) * draw,
         "forgets the drift, so the noise is a random walk that wanders off": state + sigma * np.sqrt(dt) * draw,
+        "does not scale the drift by dt; it is theta (mu - x) dt": state + theta * (mu - state) + sigma * np.sqrt(dt) * draw,
+        "draws one normal number for all dimensions; draw one per dimension, rng.normal(size=state.shape)":
+            state + drift + sigma * np.sqrt(dt) * np.random.default_rng(seed).normal(),
     }}

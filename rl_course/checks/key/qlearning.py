@@ -24,6 +24,18 @@ def _best_next(q_table, args):
     return q_table[args["next_state"]].max()
 
 
+def _taken_next(q_table, args):
+    return q_table[args["next_state"], args["next_action"]]
+
+
+def _reversed_mask(q_table, args, value_of_next):
+    return args["gamma"] * value_of_next(q_table, args) if args["terminated"] else 0.0
+
+
+def _discounted_reward(q_table, args, value_of_next):
+    return args["gamma"] * (args["reward"] + (0.0 if args["terminated"] else value_of_next(q_table, args)))
+
+
 Q_LEARNING_MISTAKES = {
     "bootstraps from a terminal state: when terminated, the target is just the reward":
         _moved_towards(lambda q, args: args["reward"] + args["gamma"] * _best_next(q, args)),
@@ -33,6 +45,14 @@ Q_LEARNING_MISTAKES = {
         _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].min())),
     "drops the discount: the next state's value is multiplied by gamma":
         _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else _best_next(q, args))),
+    "bootstraps from the current state s; the target uses the next state: max over a' of Q(s', a')":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["state"]].max())),
+    "bootstraps from the index of the best action (argmax); the target uses its value, max over a' of Q(s', a')":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].argmax())),
+    "discounts the reward too; gamma multiplies only the next state's value, r + gamma max Q(s', .)":
+        _moved_towards(lambda q, args: _discounted_reward(q, args, _best_next)),
+    "the terminal mask is reversed: bootstrap when the episode goes on, and not when it terminated":
+        _moved_towards(lambda q, args: args["reward"] + _reversed_mask(q, args, _best_next)),
 }
 
 SARSA_MISTAKES = {
@@ -42,6 +62,16 @@ SARSA_MISTAKES = {
         _moved_towards(lambda q, args: args["reward"] + args["gamma"] * q[args["next_state"], args["next_action"]]),
     "uses Q(s', action) instead of Q(s', next_action)":
         _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
+    "drops the discount: the next state's value is multiplied by gamma":
+        _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else _taken_next(q, args))),
+    "bootstraps from the current state s; the target uses the next state: Q(s', next_action)":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["state"], a["next_action"]])),
+    "uses the mean over next actions (Expected SARSA); SARSA uses Q(s', next_action), the action taken next":
+        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].mean())),
+    "discounts the reward too; gamma multiplies only the next state's value, r + gamma Q(s', next_action)":
+        _moved_towards(lambda q, args: _discounted_reward(q, args, _taken_next)),
+    "the terminal mask is reversed: bootstrap when the episode goes on, and not when it terminated":
+        _moved_towards(lambda q, args: args["reward"] + _reversed_mask(q, args, _taken_next)),
 }
 
 
@@ -76,6 +106,7 @@ def linear_epsilon(seed: int) -> list[dict]:
     for n_episodes, start, end, fraction in schedule_settings(seed):
         episodes = np.arange(n_episodes + 1)
         unclamped = start + episodes / (fraction * n_episodes) * (end - start)
+        schedule = lambda progress: start + np.minimum(progress, 1) * (end - start)
         answers.append({
             "expected": np.array([tabular.linear_epsilon(int(e), n_episodes, start, end, fraction) for e in episodes]),
             "mistakes": {
@@ -85,11 +116,16 @@ def linear_epsilon(seed: int) -> list[dict]:
                     start + episodes / n_episodes * (end - start),
                 "runs from end to start; epsilon starts high (explore) and falls":
                     end + np.minimum(episodes / (fraction * n_episodes), 1) * (start - end),
+                "is one episode late: at episode 0 epsilon is start, the decay has not begun":
+                    schedule((episodes + 1) / (fraction * n_episodes)),
+                "moves in one jump: // is integer division, use / for the fraction of the decay that is done":
+                    schedule(episodes // (fraction * n_episodes)),
             }})
     return answers
 
 
-def _sarsa_loop(env, n_episodes, alpha, gamma, seed, *, takes_next_action=True, update="sarsa", cut_is_terminal=False):
+def _sarsa_loop(env, n_episodes, alpha, gamma, seed, *, takes_next_action=True, update="sarsa", cut_is_terminal=False,
+                chooses_in_next_state=True):
     """The reference SARSA loop, or one of its classic mistakes; returns the Q-table (epsilon 0.3)."""
     rng = np.random.default_rng(seed)
     q_table = np.zeros((env.observation_space.n, env.action_space.n))
@@ -99,7 +135,7 @@ def _sarsa_loop(env, n_episodes, alpha, gamma, seed, *, takes_next_action=True, 
         done = False
         while not done:
             next_state, reward, terminated, truncated, _ = env.step(action)
-            next_action = tabular.epsilon_greedy(q_table[next_state], 0.3, rng)
+            next_action = tabular.epsilon_greedy(q_table[next_state if chooses_in_next_state else state], 0.3, rng)
             ended = terminated or truncated if cut_is_terminal else terminated
             if update == "sarsa":
                 tabular.sarsa_update(q_table, state, action, reward, next_state, next_action, ended, alpha, gamma)
@@ -124,5 +160,7 @@ def train_sarsa(seed: int) -> list[dict]:
                 loop(update="q_learning"),
             "treats the time limit as terminal; pass `terminated` (not `terminated or truncated`) to the update":
                 loop(cut_is_terminal=True),
+            "chooses the next action in the current state; choose it in the next one, epsilon_greedy(q_table[next_state])":
+                loop(chooses_in_next_state=False),
         }})
     return answers
