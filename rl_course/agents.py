@@ -324,12 +324,17 @@ def parameters_not_in(network: nn.Module, *others: nn.Module) -> list[nn.Paramet
     return [parameter for parameter in network.parameters() if id(parameter) not in held]
 
 
-def frozen_copy(network: nn.Module) -> nn.Module:
-    """A target network: a copy of ``network`` that the optimiser never touches."""
-    target = copy.deepcopy(network)
-    for parameter in target.parameters():
-        parameter.requires_grad_(False)
-    return target
+def frozen_copy(network: nn.Module, *others: nn.Module):
+    """A target network: a copy of ``network`` that the optimiser never touches.
+
+    With ``others``, copies of all of them, made together: a part they share (an actor that reads
+    a critic's encoder) is shared by the copies too, and is one module to soft-update, not two.
+    """
+    targets = copy.deepcopy((network, *others))
+    for target in targets:
+        for parameter in target.parameters():
+            parameter.requires_grad_(False)
+    return targets if others else targets[0]
 
 
 class DQNBaseAgent(Agent):
@@ -438,8 +443,9 @@ class TD3BaseAgent(DeterministicActorAgent):
         self.saturation_penalty = saturation_penalty
         self.actor_net = actor.to(self.device)
         self.critic_net1, self.critic_net2 = critic1.to(self.device), critic2.to(self.device)
-        self.target_actor_net = frozen_copy(self.actor_net)
-        self.target_critic_net1, self.target_critic_net2 = frozen_copy(self.critic_net1), frozen_copy(self.critic_net2)
+        # copied together: a pixel actor on critic 1's encoder gets target critic 1's as its target's encoder
+        self.target_actor_net, self.target_critic_net1, self.target_critic_net2 = frozen_copy(
+            self.actor_net, self.critic_net1, self.critic_net2)
         # fused Adam: one kernel per step instead of a dozen per tensor, a third of TD3's update time on a CPU
         self.actor_opt = torch.optim.Adam(parameters_not_in(self.actor_net, self.critic_net1, self.critic_net2),
                                           lr=lr_actor, fused=True)
@@ -461,6 +467,9 @@ class TD3BaseAgent(DeterministicActorAgent):
 
     def update_target_network(self) -> None:
         if self.total_time_step % self.update_freq == 0:
-            soft_update(self.target_actor_net, self.actor_net, self.tau)
             soft_update(self.target_critic_net1, self.critic_net1, self.tau)
             soft_update(self.target_critic_net2, self.critic_net2, self.tau)
+            with torch.no_grad():  # the actor's own weights: an encoder it shares with critic 1 moved just above
+                for target, source in zip(parameters_not_in(self.target_actor_net, self.target_critic_net1),
+                                          parameters_not_in(self.actor_net, self.critic_net1)):
+                    target.lerp_(source, self.tau)

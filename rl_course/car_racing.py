@@ -5,9 +5,9 @@ about 400 grass patches and 300 road tiles with a ``pygame.math.Vector2`` in
 Python, every frame, to find the few dozen the camera sees. Here the corners
 of all of them are turned at once with NumPy, with pygame's own arithmetic
 (the same IEEE operations on the same doubles, its exact quarter turns
-included), and only the polygons gymnasium would draw are drawn, in its
-order: the frames are identical, pixel for pixel (``tests/test_car_racing.py``
-compares them on seeded episodes).
+included), and of the polygons gymnasium would draw only those that reach
+the window are drawn, in its order: the frames are identical, pixel for
+pixel (``tests/test_car_racing.py`` compares them on seeded episodes).
 
 And an agent that repeats each action sees only the last frame of the
 repeat: with ``draw_frames = False`` a step skips drawing (its observation is
@@ -102,15 +102,21 @@ class CarRacing(car_racing.CarRacing):
 
     @staticmethod
     def _visible(polygons: np.ndarray, zoom, translation, angle) -> list[tuple[list, int]]:
-        """``(corners on the screen, index)`` of each polygon gymnasium's ``_draw_colored_polygon`` would draw:
-        those with a corner inside the window widened by ``MAX_SHAPE_DIM``."""
+        """``(corners on the screen, index)`` of each polygon that gymnasium's ``_draw_colored_polygon`` would
+        draw (a corner inside the window widened by ``MAX_SHAPE_DIM``) and that can colour a pixel of it.
+
+        Gymnasium's margin is wide (about 380 pixels) and draws many polygons wholly off the window; here
+        a polygon whose bounding box misses the window (widened by 2 pixels, for the antialiased edge) is
+        skipped, which changes no pixel.
+        """
         turned = rotate(polygons, angle)
-        screen = np.stack([turned[..., 0] * zoom + translation[0], turned[..., 1] * zoom + translation[1]], axis=-1)
-        margin = car_racing.MAX_SHAPE_DIM
-        inside = ((-margin <= screen[..., 0]) & (screen[..., 0] <= car_racing.WINDOW_W + margin)
-                  & (-margin <= screen[..., 1]) & (screen[..., 1] <= car_racing.WINDOW_H + margin))
-        indices = np.flatnonzero(inside.any(axis=1))
-        return list(zip(screen[indices].tolist(), indices.tolist()))
+        x, y = turned[..., 0] * zoom + translation[0], turned[..., 1] * zoom + translation[1]
+        width, height, margin = car_racing.WINDOW_W, car_racing.WINDOW_H, car_racing.MAX_SHAPE_DIM
+        gymnasiums = ((-margin <= x) & (x <= width + margin) & (-margin <= y) & (y <= height + margin)).any(axis=1)
+        touches = ((x.max(axis=1) >= -2) & (x.min(axis=1) <= width + 2)
+                   & (y.max(axis=1) >= -2) & (y.min(axis=1) <= height + 2))
+        indices = np.flatnonzero(gymnasiums & touches)
+        return list(zip(np.stack([x, y], axis=-1)[indices].tolist(), indices.tolist()))
 
 
 gym.register(ENV_ID, entry_point=CarRacing, max_episode_steps=1000, reward_threshold=900)

@@ -173,3 +173,29 @@ def test_an_encoding_is_not_reused_after_a_backward_pass_through_it():
     critic(frames, torch.zeros(2, 3)).sum().backward()  # frees the graph behind the features
     critic(frames, torch.ones(2, 3)).sum().backward()  # so this encodes again, and can go back through it
     assert critic.encode(frames) is not first
+
+
+def test_the_target_actor_reads_target_critic_1s_encoder_and_learns_as_with_a_copy_of_its_own():
+    """Both copies of critic 1's encoder always held the same weights: sharing one changes no value."""
+    import copy
+
+    from rl_course.agents import soft_update
+    shared, separate = pixel_td3(), pixel_td3()
+    assert shared.target_actor_net.encoder is shared.target_critic_net1.encoder
+    separate.target_actor_net.encoder = copy.deepcopy(separate.target_critic_net1.encoder)
+
+    def update_every_target():  # what the targets did with an encoder each
+        if separate.total_time_step % separate.update_freq == 0:
+            for target, source in [(separate.target_actor_net, separate.actor_net),
+                                   (separate.target_critic_net1, separate.critic_net1),
+                                   (separate.target_critic_net2, separate.critic_net2)]:
+                soft_update(target, source, separate.tau)
+    separate.update_target_network = update_every_target
+    for agent in (shared, separate):
+        torch.manual_seed(1)  # the target smoothing's noise: the same draws for both
+        for step in range(1, 7):
+            agent.total_time_step = step
+            agent.update()
+    for name, network in shared.networks.items():
+        for key, value in network.state_dict().items():
+            assert torch.equal(value, separate.networks[name].state_dict()[key]), (name, key)
