@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Sequence
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -187,6 +188,29 @@ def pixel_encoder(stack_size: int) -> nn.Sequential:
 _last_encoded: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 # every optimiser's step forgets them all: fused Adam changes the weights without counting a new version
 register_optimizer_step_post_hook(lambda optimizer, args, kwargs: _last_encoded.clear())
+
+
+class _KeepsNothing(dict):
+    def __setitem__(self, key, value):
+        pass
+
+
+class _ListKeepsNothing(list):
+    def __setitem__(self, key, value):
+        pass
+
+
+@contextmanager
+def nothing_remembered():
+    """Inside the block every encoder encodes, and every conversion converts, its input itself:
+    the way to time the memories above, or to show that they change no value."""
+    global _last_encoded, _converted
+    remembered, converted = _last_encoded, _converted
+    _last_encoded, _converted = _KeepsNothing(), _ListKeepsNothing()
+    try:
+        yield
+    finally:
+        _last_encoded, _converted = remembered, converted
 
 
 def _forgetting(encoder: nn.Module):

@@ -93,16 +93,6 @@ def test_ornstein_uhlenbeck_noise_is_correlated_seeded_and_resets():
     assert np.array_equal(again.sample(), path[0])
 
 
-class _Forgetful(dict):
-    def __setitem__(self, key, value):
-        pass
-
-
-class _ForgetfulList(list):
-    def __setitem__(self, key, value):
-        pass
-
-
 def pixel_td3(seed=0):
     """A pixel TD3 agent on random 64x64 stacks, its memory filled, ready to learn."""
     from rl_course import td3
@@ -124,20 +114,20 @@ def pixel_td3(seed=0):
     return agent
 
 
-def test_remembered_encodings_and_conversions_change_no_learned_value(monkeypatch):
+def test_remembered_encodings_and_conversions_change_no_learned_value():
     """The actor and critic 1 encode each batch once: the weights after 6 learning steps are those without it."""
+    from contextlib import nullcontext
+
     from rl_course import networks
     weights = {}
     for remembering in (True, False):
-        if not remembering:
-            monkeypatch.setattr(networks, "_last_encoded", _Forgetful())
-            monkeypatch.setattr(networks, "_converted", _ForgetfulList())
         agent = pixel_td3()
         calls = []
         agent.critic_net1.encoder.register_forward_hook(lambda module, inputs, output: calls.append(1))
-        for step in range(1, 7):
-            agent.total_time_step = step
-            agent.update()
+        with nullcontext() if remembering else networks.nothing_remembered():
+            for step in range(1, 7):
+                agent.total_time_step = step
+                agent.update()
         weights[remembering] = {(name, key): value.clone() for name, network in agent.networks.items()
                                 for key, value in network.state_dict().items()}
         # per learning step: critic 1's own step, and every other step the actor's (actor, critic 1, saturation)

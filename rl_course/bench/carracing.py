@@ -27,7 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import torch
 
@@ -37,32 +37,13 @@ from rl_course.arguments import positive_int
 ENTRY = "carracing-td3"
 
 
-class _Forgetful(dict):
-    """An encoder memory that keeps nothing: every encoder encodes its input itself."""
-
-    def __setitem__(self, key, value):
-        pass
-
-
-class _ForgetfulList(list):
-    """A conversion memory that keeps nothing: every encoder converts its frames itself."""
-
-    def __setitem__(self, key, value):
-        pass
-
-
 @contextmanager
 def design(name: str, agent, envs: dict, threads: dict):
     """Train ``agent`` as the ``"baseline"`` or the ``"new"`` design inside the block."""
-    remembered, converted = networks._last_encoded, networks._converted
     agent.env = envs[name]
     torch.set_num_threads(threads[name])
-    if name == "baseline":
-        networks._last_encoded, networks._converted = _Forgetful(), _ForgetfulList()
-    try:
+    with networks.nothing_remembered() if name == "baseline" else nullcontext():
         yield
-    finally:
-        networks._last_encoded, networks._converted = remembered, converted
 
 
 def shipped_rate(entry: dict) -> float:

@@ -36,6 +36,21 @@ def _discounted_reward(q_table, args, value_of_next):
     return args["gamma"] * (args["reward"] + (0.0 if args["terminated"] else value_of_next(q_table, args)))
 
 
+def _common_mistakes(value_of_next, from_state, target: str, written: str) -> dict:
+    """The mistakes either TD update can make with its bootstrap ``value_of_next`` (``target`` in words,
+    ``written`` as in r + gamma ...); ``from_state`` is that bootstrap taken at the current state."""
+    return {
+        "drops the discount: the next state's value is multiplied by gamma":
+            _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else value_of_next(q, args))),
+        f"bootstraps from the current state s; the target uses the next state: {target}":
+            _moved_towards(lambda q, args: args["reward"] + _future(q, args, from_state)),
+        f"discounts the reward too; gamma multiplies only the next state's value, r + gamma {written}":
+            _moved_towards(lambda q, args: _discounted_reward(q, args, value_of_next)),
+        "the terminal mask is reversed: bootstrap when the episode goes on, and not when it terminated":
+            _moved_towards(lambda q, args: args["reward"] + _reversed_mask(q, args, value_of_next)),
+    }
+
+
 Q_LEARNING_MISTAKES = {
     "bootstraps from a terminal state: when terminated, the target is just the reward":
         _moved_towards(lambda q, args: args["reward"] + args["gamma"] * _best_next(q, args)),
@@ -43,16 +58,9 @@ Q_LEARNING_MISTAKES = {
         _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
     "uses min over a' of Q(s', a'); the target takes the max":
         _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].min())),
-    "drops the discount: the next state's value is multiplied by gamma":
-        _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else _best_next(q, args))),
-    "bootstraps from the current state s; the target uses the next state: max over a' of Q(s', a')":
-        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["state"]].max())),
     "bootstraps from the index of the best action (argmax); the target uses its value, max over a' of Q(s', a')":
         _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].argmax())),
-    "discounts the reward too; gamma multiplies only the next state's value, r + gamma max Q(s', .)":
-        _moved_towards(lambda q, args: _discounted_reward(q, args, _best_next)),
-    "the terminal mask is reversed: bootstrap when the episode goes on, and not when it terminated":
-        _moved_towards(lambda q, args: args["reward"] + _reversed_mask(q, args, _best_next)),
+    **_common_mistakes(_best_next, lambda q, a: q[a["state"]].max(), "max over a' of Q(s', a')", "max Q(s', .)"),
 }
 
 SARSA_MISTAKES = {
@@ -62,16 +70,10 @@ SARSA_MISTAKES = {
         _moved_towards(lambda q, args: args["reward"] + args["gamma"] * q[args["next_state"], args["next_action"]]),
     "uses Q(s', action) instead of Q(s', next_action)":
         _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"], a["action"]])),
-    "drops the discount: the next state's value is multiplied by gamma":
-        _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else _taken_next(q, args))),
-    "bootstraps from the current state s; the target uses the next state: Q(s', next_action)":
-        _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["state"], a["next_action"]])),
     "uses the mean over next actions (Expected SARSA); SARSA uses Q(s', next_action), the action taken next":
         _moved_towards(lambda q, args: args["reward"] + _future(q, args, lambda q, a: q[a["next_state"]].mean())),
-    "discounts the reward too; gamma multiplies only the next state's value, r + gamma Q(s', next_action)":
-        _moved_towards(lambda q, args: _discounted_reward(q, args, _taken_next)),
-    "the terminal mask is reversed: bootstrap when the episode goes on, and not when it terminated":
-        _moved_towards(lambda q, args: args["reward"] + _reversed_mask(q, args, _taken_next)),
+    **_common_mistakes(_taken_next, lambda q, a: q[a["state"], a["next_action"]], "Q(s', next_action)",
+                       "Q(s', next_action)"),
 }
 
 
