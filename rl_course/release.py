@@ -67,9 +67,7 @@ def student_source(source: str, where: str) -> str:
     skipped: set[int] = set()
     for first, last in regions(source, "SOLUTION", where):
         indent = re.match(r"\s*", lines[first]).group()
-        body = lines[first + 1:last]
-        hint = body[0].strip() if body and body[0].strip().startswith("# TODO") else "# TODO: your code here"
-        replacement[first] = [indent + hint, indent + TODO_STUB]
+        replacement[first] = [indent + line for line in todo_hint(lines[first + 1:last])] + [indent + TODO_STUB]
         skipped.update(range(first + 1, last + 1))
     for first, last in regions(source, "HIDDEN TESTS", where):
         replacement[first] = []
@@ -81,6 +79,20 @@ def student_source(source: str, where: str) -> str:
         elif number not in skipped:
             out.append(line)
     return "\n".join(out)
+
+
+def todo_hint(solution: list[str]) -> list[str]:
+    """The hint a solution region opens with: its ``# TODO`` line and the comment lines that carry it on
+    (a hint may take several lines), without their indentation; a generic one if it has none."""
+    hint = []
+    for line in solution:
+        text = line.strip()
+        opens = not hint and text.startswith("# TODO")
+        carries_on = bool(hint) and text.startswith("#") and not text.startswith("# TODO")
+        if not (opens or carries_on):
+            break
+        hint.append(text)
+    return hint or ["# TODO: your code here"]
 
 
 def is_todo_cell(cell) -> bool:

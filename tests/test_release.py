@@ -24,6 +24,20 @@ def test_a_solution_becomes_its_hint_and_a_stub():
         "    raise NotImplementedError")
 
 
+def test_a_hint_over_several_lines_is_kept_whole_and_the_solution_s_comments_are_not():
+    source = ("def update(self):\n    ### BEGIN SOLUTION\n"
+              "    # TODO: smooth the next actions; the target with the second\n"
+              "    #       critic; then the actor step, and return the losses\n"
+              "    next_actions = self.smoothed()\n"
+              "    # the delayed policy update\n"
+              "    return {}\n    ### END SOLUTION")
+    assert release.student_source(source, "nb, cell 0") == (
+        "def update(self):\n"
+        "    # TODO: smooth the next actions; the target with the second\n"
+        "    #       critic; then the actor step, and return the losses\n"
+        "    raise NotImplementedError")
+
+
 def test_a_solution_without_hint_gets_a_generic_one():
     source = "x = 1\n### BEGIN SOLUTION\ny = 2\n### END SOLUTION\nprint(y)"
     assert release.student_source(source, "nb") == "x = 1\n# TODO: your code here\nraise NotImplementedError\nprint(y)"
