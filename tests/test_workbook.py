@@ -52,12 +52,14 @@ def restore(student, instructor):
         if release.MARKERS["SOLUTION"][0] not in original.source:
             continue
         original_lines = original.source.splitlines()
-        bodies = ["\n".join(original_lines[first:last + 1])
-                  for first, last in release.regions(original.source, "SOLUTION", "restore")]
+        regions = release.regions(original.source, "SOLUTION", "restore")
+        bodies = ["\n".join(original_lines[first:last + 1]) for first, last in regions]
+        hint_lengths = [len(release.todo_hint(original_lines[first + 1:last])) for first, last in regions]
         out = []
         for line in cell.source.splitlines():
             if line.strip() == release.TODO_STUB:
-                out[-1] = bodies.pop(0)  # the hint line before the stub belongs to the region
+                del out[len(out) - hint_lengths.pop(0):]  # the hint's lines before the stub belong to the region
+                out.append(bodies.pop(0))
             else:
                 out.append(line)
         cell.source = "\n".join(out)
