@@ -403,7 +403,7 @@ def refused(argv, capsys):
 def test_an_output_folder_that_does_not_exist_is_refused_before_grading(tmp_path, capsys):
     write(release.student_notebook(tiny_lesson(), "lesson.ipynb"), tmp_path / "class" / "alice" / "lesson.ipynb")
     code, err = refused([tmp_path / "class", "--out", tmp_path / "missing" / "dir" / "grades.csv"], capsys)
-    assert code == 2 and "the folder" in err and "does not exist" in err and "grading" not in err.splitlines()[0]
+    assert code == 2 and "the folder" in err and "does not exist" in err and "grading alice" not in err
 
 
 def test_a_negative_time_limit_is_refused(tmp_path, capsys):
