@@ -43,6 +43,7 @@ import json
 import os
 import pkgutil
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy
@@ -173,7 +174,7 @@ def _changed_since_install() -> list[str]:
     return changed
 
 
-def verify_checks(answers: list[str] = ()) -> None:
+def verify_checks(answers: Sequence[str] = ()) -> None:
     """Raise before (and after) a graded check if the notebook changed what the checks rely on since
     ``install`` (``ChecksChangedError``), or if one of ``answers`` (the names its TODO cells so far
     define) holds the library's solution or a subclass of it (``ReferenceSolutionError``)."""
