@@ -9,8 +9,8 @@ if not os.environ.get("DISPLAY"):
 
 from rl_course import checks as check
 from rl_course.budget import Budget, budget
-from rl_course.checkpoints import run_folder
 from rl_course.devices import default_device
-from rl_course.seeding import seed_env, seed_everything
+from rl_course.files import run_folder
+from rl_course.seeding import seed_everything
 
-__all__ = ["Budget", "budget", "check", "default_device", "run_folder", "seed_env", "seed_everything"]
+__all__ = ["Budget", "budget", "check", "default_device", "run_folder", "seed_everything"]

@@ -1,33 +1,26 @@
-"""A TD3 entry's ablations at their full budget: each variant is the entry's own run with one switch changed.
-
-    python -m rl_course.pretrained ablate carracing-td3 [--jobs 2] [--checkpoint-dir runs/pretrained]
+"""A TD3 entry's ablations: each variant is the entry's own run with one switch changed.
 
 The entry's ``"ablations"`` block lists the studies, each a few variants and
 their switches (``{"twin Q": {"TD3": {}, "single Q": {"twin_q": false}}}``),
 the budget (``steps``, ``eval_every``, ``eval_episodes``) and the ``file`` the
 curves go to. The switches are those of notebook 05's ``make_agent``:
-``twin_q`` and ``target_smoothing`` (the agent's), ``update_freq``,
+``twin_q`` and ``target_smoothing`` (the agent's), ``policy_delay``,
 ``noise_sigma`` and ``saturation_penalty`` (hyperparameters) and
 ``custom_reward`` (``false``: train on the task's own reward, without the
 entry's ``train_env_kwargs``). Variants with the same switches, every study's
-default among them, are one run. Each run checkpoints into ``checkpoint_dir``:
-the same command resumes the unfinished runs and reads the finished ones back.
-``jobs`` runs train side by side, each in its own process on the entry's torch threads.
+default among them, are one run. :func:`load_ablations` reads the shipped runs'
+curves; ``python -m rl_course.pretrained ablate NAME`` trains them
+(``rl_course.instructor.ablations``).
 """
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from pathlib import Path
-
 import numpy as np
-import torch
 
-from rl_course import pretrained, td3
+from rl_course import pretrained
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
-HYPERPARAMETER_SWITCHES = ("update_freq", "noise_sigma", "saturation_penalty")
+HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty")
 SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
 # what each run keeps: its evaluations, and its training episodes (the lab's TensorBoard curve: the training
 # reward, with exploration noise)
@@ -50,67 +43,6 @@ def runs_of(studies: dict) -> dict[str, dict]:
                                  f"the switches are {', '.join(SWITCHES)}")
             runs[run_name(switches)] = switches
     return runs
-
-
-def train_run(entry: dict, switches: dict, checkpoint: Path) -> tuple[dict, float]:
-    """One variant: its series ``metric -> (steps, values)`` of :data:`LOGGED`, and its seconds (training, evaluations)."""
-    budget, seed = entry["ablations"], entry["seeds"][0]
-    h = {**entry["hyperparameters"], **{key: switches[key] for key in HYPERPARAMETER_SWITCHES if key in switches}}
-    reward_kwargs = entry.get("train_env_kwargs", {}) if switches.get("custom_reward", True) else {}
-    agent = td3.build_td3_agent(pretrained.make_env(entry, **reward_kwargs), h, seed)
-    for key in AGENT_SWITCHES:
-        setattr(agent, key, switches.get(key, True))
-    if checkpoint.exists():
-        agent.load_checkpoint(checkpoint)
-    eval_seed = entry.get("eval_seed", pretrained.DEFAULT_EVALUATION_SEED)
-    metrics = agent.train(budget["steps"], warmup_steps=h["warmup_steps"], update_every=h["update_every"],
-                          eval_every=budget["eval_every"], eval_seeds=range(eval_seed, eval_seed + budget["eval_episodes"]),
-                          eval_env=pretrained.make_env(entry), checkpoint_path=checkpoint,
-                          checkpoint_every=entry["checkpoint_every"], progress=False)
-    return {metric: metrics.series(metric) for metric in LOGGED}, agent.train_seconds + agent.eval_seconds
-
-
-def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
-    """Train entry ``name``'s ablations, write their curves file and the block's wall time and hardware."""
-    entry = pretrained.entry_of(name)
-    if entry["algorithm"] != "td3" or "ablations" not in entry:
-        raise ValueError(f"{name}: ablations need a td3 entry with an 'ablations' block")
-    if jobs < 1:
-        raise ValueError(f"jobs is how many runs train at once, at least 1; got {jobs}")
-    runs = runs_of(entry["ablations"]["studies"])
-    finished = train_runs(name, entry, runs, Path(checkpoint_dir), jobs)
-    if len({tuple(series["eval_return"][0]) for series, _ in finished.values()}) > 1:
-        raise ValueError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
-                         "were some checkpointed under another budget? Move them away and rerun")
-    arrays = {"runs": np.array(list(runs)), "seconds": np.array([finished[run][1] for run in runs])}
-    for index, run in enumerate(runs):  # the series differ in length (episodes): one pair of arrays each
-        for metric, (steps, values) in finished[run][0].items():
-            arrays[f"{metric}_steps_{index}"], arrays[f"{metric}_{index}"] = steps, values.astype(np.float32)
-    pretrained.write_arrays(pretrained.FOLDER / entry["ablations"]["file"], arrays)
-    written = pretrained.update_entry(name, lambda fresh: fresh["ablations"].update(
-        wall_time_s=round(float(arrays["seconds"].sum()), 1),
-        hardware=f"{pretrained.hardware()}, {min(jobs, len(runs))} run(s) at a time"))
-    return written["ablations"]
-
-
-def train_runs(name: str, entry: dict, runs: dict[str, dict], checkpoint_dir: Path, jobs: int) -> dict:
-    """``run -> (series, seconds)`` of :func:`train_run`, ``jobs`` runs at a time, a line printed as each ends."""
-    checkpoint_dir.mkdir(parents=True, exist_ok=True)
-    threads = entry.get("torch_threads", 1)
-    torch.set_num_threads(threads)  # what the hardware line reports: each run's threads
-    finished = {}
-    # spawned, not forked: each process starts its own torch, on the entry's threads as its own run
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=torch.set_num_threads, initargs=(threads,)) as pool:
-        futures = {pool.submit(train_run, entry, switches, checkpoint_dir / f"{name}-ablation-{run}.pt"): run
-                   for run, switches in runs.items()}
-        for future in as_completed(futures):  # the full budget's runs end minutes apart
-            run = futures[future]
-            finished[run] = future.result()
-            series, seconds = finished[run]
-            print(f"{name} {run}: evaluations {np.round(series['eval_return'][1], 1).tolist()}, {seconds:.0f} s",
-                  flush=True)
-    return {run: finished[run] for run in runs}
 
 
 def load_ablations(name: str) -> dict[tuple[str, str], dict[str, tuple[np.ndarray, np.ndarray]]]:

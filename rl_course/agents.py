@@ -19,8 +19,8 @@ import random
 import sys
 import time
 from abc import ABC, abstractmethod
-from pathlib import Path
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -28,9 +28,9 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
-from rl_course.checkpoints import DamagedFileError, atomic_write, read_torch_file
 from rl_course.devices import default_device
 from rl_course.evaluation import Evaluation, evaluate
+from rl_course.files import DamagedFileError, atomic_write, read_torch_file
 from rl_course.metrics import MetricsLog
 from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
@@ -86,16 +86,17 @@ class Agent(ABC):
     # ------------------------------------------------------------- the algorithm (override)
     @abstractmethod
     def decide_agent_actions(self, observation, exploring: bool):
-        """The action for one observation (a tensor on ``self.device``); ``exploring`` adds the exploration of training."""
+        """The action for one observation (a tensor on ``self.device``); ``exploring`` adds the exploration of
+        training."""
 
     @abstractmethod
     def update_behavior_network(self) -> dict[str, float]:
         """One learning step on a mini-batch from ``self.replay_buffer``; returns metrics to log."""
 
-    def update_target_network(self) -> None:
+    def update_target_network(self) -> None:  # noqa: B027  (an optional hook: by default a no-op)
         """Move the target networks after a learning step; agents without targets keep this no-op."""
 
-    def begin_episode(self) -> None:
+    def begin_episode(self) -> None:  # noqa: B027  (an optional hook: by default a no-op)
         """Called at every episode start of training; agents whose exploration has a memory reset it here."""
 
     def random_generators(self) -> dict[str, np.random.Generator]:
@@ -114,84 +115,64 @@ class Agent(ABC):
 
     # ------------------------------------------------------------- the loop
     def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, eval_every: int = 0,
-              eval_seeds: Sequence[int] = (), eval_env: gym.Env | None = None, checkpoint_path: str | Path | None = None,
-              checkpoint_every: int = 0, snapshot_dir: str | Path | None = None,
-              snapshot_names: Sequence[str] | None = None, progress: bool = True) -> MetricsLog:
+              eval_seeds: Sequence[int] = (), eval_env: gym.Env | None = None,
+              checkpoint_path: str | Path | None = None, checkpoint_every: int = 0,
+              snapshot_dir: str | Path | None = None, snapshot_names: Sequence[str] | None = None,
+              progress: bool = True) -> MetricsLog:
         """Train until ``total_steps`` environment steps (counting those of earlier, resumed runs).
 
-        The first ``warmup_steps`` actions are uniformly random; afterwards a
-        learning step follows every ``update_every`` environment steps. Every
-        ``eval_every`` steps the policy without exploration is evaluated on
-        ``eval_seeds`` in ``eval_env``. With ``checkpoint_path``, a checkpoint
-        is written at the first episode end after every ``checkpoint_every``
-        steps: resuming from it continues exactly as this run goes on. At the
-        end, an episode still in progress counts as truncated, and a last
-        checkpoint is written. With ``snapshot_dir``, the weights of
-        ``snapshot_names`` (default: every network) are saved there after every
-        evaluation, as ``step{N}.pt``: which of them to keep (the policy before
-        a late collapse, say) is chosen afterwards, from the evaluations, as
-        :mod:`rl_course.pretrained` does.
+        Each step: act, step the environment, store the transition, learn; at an episode's end, start the
+        next one. The bookkeeping around it (the clock, evaluations, snapshots, checkpoints, the progress
+        bar) is :class:`TrainingRun`'s. At the end, an episode still in progress counts as truncated.
+
+        Args:
+            total_steps: where to stop, in environment steps since the run began.
+            warmup_steps: the first actions are uniformly random, and nothing is learnt before them.
+            update_every: environment steps per learning step.
+            eval_every: evaluate the policy without exploration every so many steps (0: never).
+            eval_seeds: one evaluation episode per seed.
+            eval_env: the environment to evaluate in, a copy of the training one.
+            checkpoint_path: where to write checkpoints; resuming from one continues exactly as this run goes on.
+            checkpoint_every: a checkpoint at the first episode end after every so many steps, and at the end.
+            snapshot_dir: save the weights after every evaluation, as ``step{N}.pt``, to choose from afterwards
+                (the policy before a late collapse, say), as :mod:`rl_course.pretrained` does.
+            snapshot_names: the networks a snapshot keeps (default: every network).
+            progress: show a progress bar.
         """
         if eval_every and (not eval_seeds or eval_env is None):
             raise ValueError("eval_every needs eval_seeds and an eval_env (a separate copy of the environment: "
                              "evaluating on the training env would cut its episode short)")
-        bar = tqdm(total=total_steps, initial=self.total_time_step, disable=not progress, unit="step",
-                   mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
-        observation, _ = self.env.reset(seed=self.seed + self.episode)
-        self.begin_episode()
-        episode_return, episode_length, last_checkpoint = 0.0, 0, self.total_time_step
-        started = time.perf_counter()
+        run = TrainingRun(self, total_steps, eval_every, eval_seeds, eval_env, checkpoint_path, checkpoint_every,
+                          snapshot_dir, snapshot_names, progress)
+        observation = self.start_episode()
         while self.total_time_step < total_steps:
-            if self.total_time_step < warmup_steps:
-                action = self.env.action_space.sample()
-            else:
-                with torch.no_grad():
-                    action = self.decide_agent_actions(self.on_device(observation), exploring=True)
+            action = self.act(observation, at_random=self.total_time_step < warmup_steps)
             next_observation, reward, terminated, truncated, _ = self.env.step(action)
             self.replay_buffer.add(observation, action, reward, next_observation, terminated, truncated)
             observation = next_observation  # the step that is easy to forget
             self.total_time_step += 1
-            episode_return, episode_length = episode_return + float(reward), episode_length + 1
-            bar.update(1)
+            run.count_step(reward)
             if self.total_time_step > warmup_steps and self.total_time_step % update_every == 0:
-                losses = self.update()
-                if self.total_time_step % 100 == 0:
-                    self.metrics.log(self.total_time_step, **losses)
-            if eval_every and self.total_time_step % eval_every == 0:
-                evaluation_started = self._count_training_since(started)
-                result = self.evaluate(eval_seeds, eval_env)
-                self.metrics.log(self.total_time_step, eval_return=result.mean, eval_episodes=len(eval_seeds),
-                                 train_seconds=self.train_seconds)
-                if snapshot_dir is not None:
-                    self.save(Path(snapshot_dir) / f"step{self.total_time_step}.pt", snapshot_names)
-                started = time.perf_counter()
-                self.eval_seconds += started - evaluation_started
+                run.log_losses(self.update())
+            run.evaluate_when_due()
             if terminated or truncated:
-                self.metrics.log(self.total_time_step, episode_return=episode_return, episode_length=episode_length)
-                bar.set_postfix(episode=self.episode, ret=f"{episode_return:.1f}", refresh=False)
-                self.episode += 1
-                if checkpoint_path and checkpoint_every and self.total_time_step - last_checkpoint >= checkpoint_every:
-                    started = self._count_training_since(started)  # so a run resumed from it loses none
-                    self.save_checkpoint(checkpoint_path)
-                    last_checkpoint = self.total_time_step
-                observation, _ = self.env.reset(seed=self.seed + self.episode)
-                self.begin_episode()
-                episode_return, episode_length = 0.0, 0
-        self._count_training_since(started)
-        bar.close()
-        if episode_length:  # stopped mid-episode: it ends here, so the next run starts a fresh one
-            self.replay_buffer.truncate_last_episode()
-            self.metrics.log(self.total_time_step, episode_return=episode_return, episode_length=episode_length)
-            self.episode += 1
-        if checkpoint_path:
-            self.save_checkpoint(checkpoint_path)
+                run.end_episode()
+                observation = self.start_episode()
+        run.finish()
         return self.metrics
 
-    def _count_training_since(self, started: float) -> float:
-        """Add the wall time since ``started`` (a ``time.perf_counter()``) to ``train_seconds``; return now."""
-        now = time.perf_counter()
-        self.train_seconds += now - started
-        return now
+    def start_episode(self):
+        """Reset the training environment for the next episode (seed ``seed + episode``); its first observation."""
+        observation, _ = self.env.reset(seed=self.seed + self.episode)
+        self.begin_episode()
+        return observation
+
+    def act(self, observation, at_random: bool):
+        """The action of a training step: uniformly random during the warm-up, else the exploring policy's."""
+        if at_random:
+            return self.env.action_space.sample()
+        with torch.no_grad():
+            return self.decide_agent_actions(self.on_device(observation), exploring=True)
 
     def evaluate(self, seeds: Sequence[int], env: gym.Env | None = None) -> Evaluation:
         """The policy without exploration, one episode per seed (on ``env``, default the training env's copy).
@@ -249,7 +230,7 @@ class Agent(ABC):
         """What a checkpoint must keep of the exploration besides its random generators (an OU noise's x)."""
         return {}
 
-    def load_exploration_state(self, state: dict) -> None:
+    def load_exploration_state(self, state: dict) -> None:  # noqa: B027  (an optional hook: by default a no-op)
         """Restore what :meth:`exploration_state` returned."""
 
     def resumable_state(self) -> dict:
@@ -289,7 +270,8 @@ class Agent(ABC):
         missing = sorted(set(self.resumable_state()) - set(state))
         if missing:
             raise DamagedFileError(f"{path} lacks {', '.join(missing)}; delete it to start the run afresh")
-        before = copy.deepcopy({name: value for name, value in self.resumable_state().items() if name != "replay_buffer"})
+        before = copy.deepcopy({name: value for name, value in self.resumable_state().items()
+                                if name != "replay_buffer"})
         before["replay_buffer"] = self.replay_buffer.state_dict()  # loading replaces its arrays, never writes into them
         try:
             self._restore(state, str(path))
@@ -301,7 +283,8 @@ class Agent(ABC):
         self._load_networks(state["networks"], where, require_all=True)
         unknown = sorted(set(state["optimizers"]) ^ set(self.optimizers))
         if unknown:
-            raise KeyError(f"{where} holds optimisers {sorted(state['optimizers'])}; this agent has {sorted(self.optimizers)}")
+            raise KeyError(f"{where} holds optimisers {sorted(state['optimizers'])}; this agent has "
+                           f"{sorted(self.optimizers)}")
         for name, optimizer_state in state["optimizers"].items():
             self.optimizers[name].load_state_dict(optimizer_state)
         self.replay_buffer.load_state_dict(_from_saved(state["replay_buffer"]))
@@ -337,6 +320,85 @@ def frozen_copy(network: nn.Module, *others: nn.Module):
     return targets if others else targets[0]
 
 
+LOSS_LOG_EVERY = 100  # environment steps between two logged losses: a learning step's loss alone is noise
+
+
+class TrainingRun:
+    """The bookkeeping of one call of :meth:`Agent.train`: the clock, the episode's return, the progress
+    bar, evaluations with their snapshots, and checkpoints.
+
+    Training time and evaluation time are counted apart (``agent.train_seconds``, ``agent.eval_seconds``),
+    and the clock is read before a checkpoint is written, so a run resumed from it loses no time.
+    """
+
+    def __init__(self, agent: Agent, total_steps: int, eval_every: int, eval_seeds: Sequence[int],
+                 eval_env: gym.Env | None, checkpoint_path: str | Path | None, checkpoint_every: int,
+                 snapshot_dir: str | Path | None, snapshot_names: Sequence[str] | None, progress: bool):
+        self.agent, self.eval_every, self.eval_seeds, self.eval_env = agent, eval_every, eval_seeds, eval_env
+        self.checkpoint_path, self.checkpoint_every = checkpoint_path, checkpoint_every
+        self.snapshot_dir, self.snapshot_names = snapshot_dir, snapshot_names
+        self.bar = tqdm(total=total_steps, initial=agent.total_time_step, disable=not progress, unit="step",
+                        mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
+        self.episode_return, self.episode_length = 0.0, 0
+        self.last_checkpoint = agent.total_time_step
+        self.started = time.perf_counter()
+
+    def count_step(self, reward) -> None:
+        self.episode_return, self.episode_length = self.episode_return + float(reward), self.episode_length + 1
+        self.bar.update(1)
+
+    def log_losses(self, losses: dict[str, float]) -> None:
+        if self.agent.total_time_step % LOSS_LOG_EVERY == 0:
+            self.agent.metrics.log(self.agent.total_time_step, **losses)
+
+    def count_training(self) -> float:
+        """Add the wall time since the clock last started to ``train_seconds``; return now."""
+        now = time.perf_counter()
+        self.agent.train_seconds += now - self.started
+        return now
+
+    def evaluate_when_due(self) -> None:
+        """Every ``eval_every`` steps: the policy without exploration on ``eval_seeds``, logged, and a snapshot."""
+        agent = self.agent
+        if not self.eval_every or agent.total_time_step % self.eval_every:
+            return
+        evaluation_started = self.count_training()
+        result = agent.evaluate(self.eval_seeds, self.eval_env)
+        agent.metrics.log(agent.total_time_step, eval_return=result.mean, eval_episodes=len(self.eval_seeds),
+                          train_seconds=agent.train_seconds)
+        if self.snapshot_dir is not None:
+            agent.save(Path(self.snapshot_dir) / f"step{agent.total_time_step}.pt", self.snapshot_names)
+        self.started = time.perf_counter()
+        agent.eval_seconds += self.started - evaluation_started
+
+    def end_episode(self) -> None:
+        """Log the episode, count it, and write a checkpoint when one is due."""
+        agent = self.agent
+        agent.metrics.log(agent.total_time_step, episode_return=self.episode_return,
+                          episode_length=self.episode_length)
+        self.bar.set_postfix(episode=agent.episode, ret=f"{self.episode_return:.1f}", refresh=False)
+        agent.episode += 1
+        if (self.checkpoint_path and self.checkpoint_every
+                and agent.total_time_step - self.last_checkpoint >= self.checkpoint_every):
+            self.started = self.count_training()  # so a run resumed from it loses none
+            agent.save_checkpoint(self.checkpoint_path)
+            self.last_checkpoint = agent.total_time_step
+        self.episode_return, self.episode_length = 0.0, 0
+
+    def finish(self) -> None:
+        """Stop the clock; an episode in progress ends here (truncated), so the next run starts a fresh one."""
+        agent = self.agent
+        self.count_training()
+        self.bar.close()
+        if self.episode_length:
+            agent.replay_buffer.truncate_last_episode()
+            agent.metrics.log(agent.total_time_step, episode_return=self.episode_return,
+                              episode_length=self.episode_length)
+            agent.episode += 1
+        if self.checkpoint_path:
+            agent.save_checkpoint(self.checkpoint_path)
+
+
 class DQNBaseAgent(Agent):
     """DQN's shape (Mnih et al. 2015): ``q_net``, its ``target_q_net``, one Adam optimiser.
 
@@ -353,13 +415,14 @@ class DQNBaseAgent(Agent):
     """
 
     def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
-                 lr: float = 1e-4, lr_at: Callable[[int], float] | None = None, batch_size: int = 32,
-                 target_update_every: int = 1000, tau: float | None = None, max_grad_norm: float = 10.0,
-                 adam_eps: float = 1e-8, device=None, metrics: MetricsLog | None = None):
+                 n_step: int = 1, lr: float = 1e-4, lr_at: Callable[[int], float] | None = None,
+                 batch_size: int = 32, target_update_every: int = 1000, tau: float | None = None,
+                 max_grad_norm: float = 10.0, adam_eps: float = 1e-8, device=None, metrics: MetricsLog | None = None):
         super().__init__(env, replay_buffer, seed, device, metrics)
         if tau is not None and not 0 < tau <= 1:
             raise ValueError(f"tau is the target's share of the online weights per step: in (0, 1], got {tau}")
-        self.epsilon_at, self.lr_at, self.gamma, self.batch_size = epsilon_at, lr_at, gamma, batch_size
+        self.epsilon_at, self.lr_at, self.batch_size = epsilon_at, lr_at, batch_size
+        self.gamma, self.n_step = gamma, n_step
         self.target_update_every, self.tau, self.max_grad_norm = target_update_every, tau, max_grad_norm
         self.q_net = q_net.to(self.device)
         self.target_q_net = frozen_copy(self.q_net)
@@ -367,6 +430,14 @@ class DQNBaseAgent(Agent):
         self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr, eps=adam_eps, fused=True)
         self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
         self.optimizers = {"q_net": self.optimizer}
+
+    @property
+    def bootstrap_discount(self) -> float:
+        """gamma^n: what the target multiplies the bootstrapped value by, n steps on.
+
+        A memory of n-step transitions (``n_step``) has already summed the n rewards in between.
+        """
+        return self.gamma ** self.n_step
 
     def update(self) -> dict[str, float]:
         if self.lr_at is not None:  # read from the step, not a scheduler's state: a resumed run needs nothing more
@@ -383,12 +454,15 @@ class DeterministicActorAgent(Agent):
     """
 
     noise: GaussianNoise | OrnsteinUhlenbeckNoise
+    noise_schedule: Callable[[int], float] | None = None  # step -> sigma, set at each episode's start
 
     def random_generators(self):
         return {**super().random_generators(), "noise": self.noise.rng}
 
     def begin_episode(self) -> None:
         self.noise.reset()  # an OU process starts each episode at mu, not where the last one left it
+        if self.noise_schedule is not None:  # from the step count alone, so a resumed run sets what it would have
+            self.noise.set_sigma(self.noise_schedule(self.total_time_step))
 
     def exploration_state(self) -> dict:
         return self.noise.state_dict()
@@ -424,23 +498,27 @@ class TD3BaseAgent(DeterministicActorAgent):
 
     ``actor_net``, twin critics ``critic_net1`` / ``critic_net2``, a target of
     each, optimisers ``actor_opt``, ``critic_opt1``, ``critic_opt2``. The
-    targets follow by soft updates every ``update_freq`` steps (the delayed
+    targets follow by soft updates every ``policy_delay`` steps (the delayed
     policy update); ``update_behavior_network`` updates the critics every call
-    and the actor only when ``self.total_time_step % self.update_freq == 0``.
+    and the actor only when ``self.total_time_step % self.update_freq == 0``
+    (``update_freq``: the lab's name for ``policy_delay``).
     ``saturation_penalty`` weighs ``td3.tanh_saturation`` in the actor's loss (0: plain TD3).
+    ``noise_schedule(step)``, if given, sets the exploration noise's sigma at each episode's start.
     """
 
     def __init__(self, env, replay_buffer, actor: nn.Module, critic1: nn.Module, critic2: nn.Module, noise,
                  seed: int, *, gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 3e-4,
-                 lr_critic: float = 3e-4, batch_size: int = 256, update_freq: int = 2, target_noise: float = 0.2,
-                 noise_clip: float = 0.5, saturation_penalty: float = 0.0, device=None,
+                 lr_critic: float = 3e-4, batch_size: int = 256, policy_delay: int = 2, target_noise: float = 0.2,
+                 noise_clip: float = 0.5, saturation_penalty: float = 0.0,
+                 noise_schedule: Callable[[int], float] | None = None, device=None,
                  metrics: MetricsLog | None = None):
         if saturation_penalty < 0:
-            raise ValueError(f"saturation_penalty is a weight on the actor's loss, at least 0; got {saturation_penalty}")
+            raise ValueError("saturation_penalty is a weight on the actor's loss, at least 0; got "
+                             f"{saturation_penalty}")
         super().__init__(env, replay_buffer, seed, device, metrics)
         self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
-        self.update_freq, self.target_noise, self.noise_clip = update_freq, target_noise, noise_clip
-        self.saturation_penalty = saturation_penalty
+        self.policy_delay, self.target_noise, self.noise_clip = policy_delay, target_noise, noise_clip
+        self.saturation_penalty, self.noise_schedule = saturation_penalty, noise_schedule
         self.actor_net = actor.to(self.device)
         self.critic_net1, self.critic_net2 = critic1.to(self.device), critic2.to(self.device)
         # copied together: a pixel actor on critic 1's encoder gets target critic 1's as its target's encoder
@@ -454,19 +532,28 @@ class TD3BaseAgent(DeterministicActorAgent):
         self.networks = {"actor_net": self.actor_net, "critic_net1": self.critic_net1, "critic_net2": self.critic_net2,
                          "target_actor_net": self.target_actor_net, "target_critic_net1": self.target_critic_net1,
                          "target_critic_net2": self.target_critic_net2}
-        self.optimizers = {"actor_opt": self.actor_opt, "critic_opt1": self.critic_opt1, "critic_opt2": self.critic_opt2}
-
+        self.optimizers = {"actor_opt": self.actor_opt, "critic_opt1": self.critic_opt1,
+                           "critic_opt2": self.critic_opt2}
 
     def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, **kwargs) -> MetricsLog:
-        if update_every != 1 and self.update_freq != 1:
+        if update_every != 1 and self.policy_delay != 1:
             raise ValueError(f"the policy delay counts environment steps (the actor steps when total_time_step % "
-                             f"update_freq == 0): with update_every={update_every}, update_freq={self.update_freq} "
-                             f"would no longer mean one actor step per {self.update_freq} critic steps; "
+                             f"policy_delay == 0): with update_every={update_every}, policy_delay={self.policy_delay} "
+                             f"would no longer mean one actor step per {self.policy_delay} critic steps; "
                              f"train with update_every=1")
         return super().train(total_steps, warmup_steps, update_every, **kwargs)
 
+    @property
+    def update_freq(self) -> int:
+        """The policy delay, in the lab's name: the actor and the targets step every ``update_freq`` steps."""
+        return self.policy_delay
+
+    @update_freq.setter
+    def update_freq(self, delay: int) -> None:
+        self.policy_delay = delay
+
     def update_target_network(self) -> None:
-        if self.total_time_step % self.update_freq == 0:
+        if self.total_time_step % self.policy_delay == 0:
             soft_update(self.target_critic_net1, self.critic_net1, self.tau)
             soft_update(self.target_critic_net2, self.critic_net2, self.tau)
             with torch.no_grad():  # the actor's own weights: an encoder it shares with critic 1 moved just above

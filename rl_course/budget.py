@@ -1,14 +1,20 @@
-"""Training budgets: a quick one for tests, a full one for real results.
+"""Training budgets: quick for tests, lab for a lab session, full to reproduce the shipped runs.
 
 A notebook asks for a training length once, in its setup cell::
 
     BUDGET = rl_course.budget()
-    N_EPISODES = BUDGET.pick(quick=200, full=20_000)
+    N_EPISODES = BUDGET.pick(quick=200, lab=5_000, full=20_000)
 
-The environment variable ``RL_COURSE_BUDGET`` (``quick`` or ``full``) selects
-the budget. ``pytest`` sets it to ``quick`` unless it is already set (see
-``notebooks/conftest.py``), so ``pytest --nbval`` runs every code path in
-minutes; in Jupyter the default is ``full``.
+The environment variable ``RL_COURSE_BUDGET`` selects the budget:
+
+- ``quick``: every code path in seconds; ``pytest`` sets it unless it is already
+  set (see ``notebooks/conftest.py``), so ``pytest --nbval`` takes minutes;
+- ``lab``, the default: each notebook's own trainings and experiments take at
+  most 20 minutes of a 2-core laptop CPU, and show learning;
+- ``full``: the course's own runs at their length, hours for notebooks 03, 05 and 06.
+
+A notebook whose full runs already fit the lab's 20 minutes gives no ``lab``
+value: there the lab budget is the full one.
 """
 
 from __future__ import annotations
@@ -17,31 +23,47 @@ import os
 from dataclasses import dataclass
 
 ENV_VAR = "RL_COURSE_BUDGET"
-BUDGETS = ("quick", "full")
+BUDGETS = ("quick", "lab", "full")
+DEFAULT = "lab"
 
 
 @dataclass(frozen=True)
 class Budget:
-    """Which training budget this run uses: ``"quick"`` or ``"full"``."""
+    """Which training budget this run uses: ``"quick"``, ``"lab"`` or ``"full"``."""
 
     name: str
 
     def __post_init__(self) -> None:
         if self.name not in BUDGETS:
-            raise ValueError(
-                f"{ENV_VAR} must be 'quick' or 'full', got {self.name!r}; "
-                f"set it with e.g. `export {ENV_VAR}=quick`."
-            )
+            raise ValueError(f"{ENV_VAR} must be one of {', '.join(map(repr, BUDGETS))}, got {self.name!r}; "
+                             f"set it with e.g. `export {ENV_VAR}=quick`.")
 
-    @property
-    def is_quick(self) -> bool:
-        return self.name == "quick"
+    def pick(self, *, quick, full, lab=None):
+        """The value for this budget: ``quick``, ``lab`` (``full`` when not given) or ``full``."""
+        if self.name == "quick":
+            return quick
+        if self.name == "lab" and lab is not None:
+            return lab
+        return full
 
-    def pick(self, *, quick, full):
-        """Return ``quick`` under the quick budget, ``full`` otherwise."""
-        return quick if self.is_quick else full
+    def announce(self, what: str, steps: int, entry: dict) -> None:
+        """Say how long a training cell will take, before it starts.
+
+        The rate is that of the shipped run of the same agent, ``entry`` (its registry entry: steps,
+        wall time and hardware, evaluations included); the progress bar then shows this machine's.
+
+        Args:
+            what: the cell's training, in the reader's words ("section 5's run, stopped and resumed").
+            steps: the environment steps it takes in all, at this budget.
+            entry: the registry entry (``rl_course.pretrained.entry_of``) whose run measured the rate.
+        """
+        rate = entry["steps"] / entry["wall_time_s"]
+        minutes = steps / rate / 60
+        length = f"about {minutes:.0f} min" if minutes >= 1 else "under a minute"
+        print(f"{what}: {steps:,} steps at the {self.name} budget, {length} at {rate:,.0f} steps/s "
+              f"(the shipped run's rate on {entry['hardware']})")
 
 
 def budget() -> Budget:
-    """The budget selected by ``RL_COURSE_BUDGET`` (default: ``full``)."""
-    return Budget(os.environ.get(ENV_VAR, "full").strip().lower())
+    """The budget selected by ``RL_COURSE_BUDGET`` (default: ``lab``)."""
+    return Budget(os.environ.get(ENV_VAR, DEFAULT).strip().lower())

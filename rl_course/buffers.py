@@ -17,7 +17,6 @@ import torch
 
 from rl_course.devices import default_device
 
-
 # rounds of redrawing a batch's unusable slots before sampling lists the usable ones: each try draws a
 # usable slot with probability (usable transitions) / (slots held), so needing more means almost none is
 MAX_REDRAWS = 100
@@ -139,18 +138,6 @@ def stack_window(newest: np.ndarray, episode_start: np.ndarray, stack_size: int)
     return np.maximum(newest[:, None] + np.arange(-stack_size, 1), episode_start[:, None])
 
 
-def channels_last(stacks: torch.Tensor) -> torch.Tensor:
-    """The same ``(batch, k, height, width)`` stacks, laid out in memory as ``(batch, height, width, k)``.
-
-    Shape and values are unchanged; only the order in memory differs. A CPU's
-    convolutions (oneDNN) run on this layout without reordering: a whole DQN or
-    TD3 learning step on pixels takes 15-20% less time (``bench runs --layouts``),
-    most of it saved in the backward pass. ``.float()`` and ``/ 255`` inside the
-    network keep the layout.
-    """
-    return stacks.contiguous(memory_format=torch.channels_last)
-
-
 class FrameReplayBuffer(Resumable):
     """Replay for stacked frames that stores each frame once.
 
@@ -163,8 +150,9 @@ class FrameReplayBuffer(Resumable):
     frames have been overwritten by the ring is never sampled.
 
     Memory: one ``height * width`` uint8 frame plus about 20 bytes per transition,
-    instead of two stacks of ``k`` frames. Sampled stacks come laid out
-    channels-last in memory (``channels_last``), which the networks' convolutions run fastest on.
+    instead of two stacks of ``k`` frames. A sample gathers each row's ``k + 1``
+    frames once; its observations and next observations are two views of them
+    (the network lays the batch out for its convolutions when it scales it, ``networks.batch_layout``).
 
     With ``n_step`` > 1 a sample is an n-step transition: the observation, its
     action, the discounted sum ``r_t + gamma r_{t+1} + ... + gamma^(n-1) r_{t+n-1}``
@@ -181,7 +169,8 @@ class FrameReplayBuffer(Resumable):
             raise ValueError(f"capacity must exceed the stack size {stack_size}, got {capacity}")
         if n_step < 1 or n_step >= capacity:
             raise ValueError(f"n_step is the number of rewards summed per sample: from 1 to capacity - 1, got {n_step}")
-        self.capacity, self.stack_size, self.device = int(capacity), int(stack_size), torch.device(device or default_device())
+        self.capacity, self.stack_size, self.device = (int(capacity), int(stack_size),
+                                                       torch.device(device or default_device()))
         self.n_step, self.gamma = int(n_step), float(gamma)
         self.frame_shape, self.action_shape = tuple(frame_shape), tuple(action_shape)
         ensure_memory_for(capacity * int(np.prod(self.frame_shape)), f"a FrameReplayBuffer of {capacity:,} frames")
@@ -267,13 +256,13 @@ class FrameReplayBuffer(Resumable):
         tensor = lambda array: torch.from_numpy(array).to(self.device)
         if self.n_step == 1:  # both stacks from one window of k + 1 frames
             stacks = self._frames(stack_window(first, episode_start, self.stack_size))
-            return Batch(channels_last(stacks[:, :-1]), tensor(self.actions[slots]), tensor(self.rewards[slots]),
-                         channels_last(stacks[:, 1:]), tensor(self.terminated[slots]), tensor(self.truncated[slots]))
+            return Batch(stacks[:, :-1], tensor(self.actions[slots]), tensor(self.rewards[slots]),
+                         stacks[:, 1:], tensor(self.terminated[slots]), tensor(self.truncated[slots]))
         last, rewards, terminated, truncated = self._n_step_returns(first)
         observations = self._frames(stack_window(first, episode_start, self.stack_size))[:, :-1]
         next_observations = self._frames(stack_window(last, episode_start, self.stack_size))[:, 1:]
-        return Batch(channels_last(observations), tensor(self.actions[slots]), tensor(rewards),
-                     channels_last(next_observations), tensor(terminated), tensor(truncated))
+        return Batch(observations, tensor(self.actions[slots]), tensor(rewards),
+                     next_observations, tensor(terminated), tensor(truncated))
 
     def _sampleable(self, slots: np.ndarray, oldest: int) -> np.ndarray:
         """Which ``slots`` hold a transition whose frames (and, n-step, whose whole window) are all held."""
@@ -316,7 +305,7 @@ class FrameReplayBuffer(Resumable):
 
     def _n_step_returns(self, first: np.ndarray):
         """Last absolute index, discounted reward sum, terminated and truncated flags of each n-step sample."""
-        window, slots, ended_before = self._window(first)
+        _, slots, ended_before = self._window(first)
         counted = ~ended_before
         discounts = self.gamma ** np.arange(self.n_step)
         rewards = np.sum(self.rewards[slots] * discounts * counted, axis=1, dtype=np.float32)

@@ -16,6 +16,7 @@ from torch import nn
 
 from rl_course.agents import DDPGBaseAgent, soft_update
 from rl_course.buffers import Batch, ReplayBuffer
+from rl_course.config import DDPGConfig
 from rl_course.networks import Actor, Critic
 from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
@@ -60,20 +61,21 @@ class DDPGAgent(DDPGBaseAgent):
         soft_update(self.target_critic, self.critic, self.tau)
 
 
-def build_ddpg_agent(env, hyperparameters: dict, seed: int, device=None, metrics=None) -> DDPGAgent:
+def build_ddpg_agent(env, hyperparameters: dict | DDPGConfig, total_steps: int, seed: int, device=None,
+                     metrics=None) -> DDPGAgent:
     """A ``DDPGAgent`` for a vector-observation, box-action task, configured by a registry entry's hyperparameters.
 
-    ``hyperparameters``: hidden, lr_actor, lr_critic, batch_size, buffer_size, gamma, tau,
-    noise ("gaussian" or "ou") and noise_sigma (in action units).
+    The names are :class:`rl_course.config.DDPGConfig`'s; ``total_steps`` is the common signature's (DDPG has
+    no schedule over the run).
     """
-    h = hyperparameters
+    h = DDPGConfig.from_hyperparameters(hyperparameters)
     obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
     torch.manual_seed(seed)
-    actor = Actor(obs_dim, env.action_space.low, env.action_space.high, tuple(h["hidden"]))
-    critic = Critic(obs_dim, action_dim, tuple(h["hidden"]))
-    noise = (GaussianNoise(action_dim, h["noise_sigma"], seed) if h["noise"] == "gaussian"
-             else OrnsteinUhlenbeckNoise(action_dim, sigma=h["noise_sigma"], seed=seed))
-    buffer = ReplayBuffer(h["buffer_size"], env.observation_space.shape, env.action_space.shape,
+    actor = Actor(obs_dim, env.action_space.low, env.action_space.high, h.hidden)
+    critic = Critic(obs_dim, action_dim, h.hidden)
+    noise = (GaussianNoise(action_dim, h.noise_sigma, seed) if h.noise == "gaussian"
+             else OrnsteinUhlenbeckNoise(action_dim, sigma=h.noise_sigma, seed=seed))
+    buffer = ReplayBuffer(h.buffer_size, env.observation_space.shape, env.action_space.shape,
                           action_dtype=np.float32, device=device)
-    return DDPGAgent(env, buffer, actor, critic, noise, seed, gamma=h["gamma"], tau=h["tau"], lr_actor=h["lr_actor"],
-                     lr_critic=h["lr_critic"], batch_size=h["batch_size"], device=device, metrics=metrics)
+    return DDPGAgent(env, buffer, actor, critic, noise, seed, gamma=h.gamma, tau=h.tau, lr_actor=h.lr_actor,
+                     lr_critic=h.lr_critic, batch_size=h.batch_size, device=device, metrics=metrics)

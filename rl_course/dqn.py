@@ -14,8 +14,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from rl_course import schedules
 from rl_course.agents import DQNBaseAgent, hard_update, soft_update
 from rl_course.buffers import Batch, FrameReplayBuffer, ReplayBuffer
+from rl_course.config import DQNConfig
 from rl_course.networks import NatureCNN, QNetwork
 from rl_course.tabular import linear_epsilon
 
@@ -75,9 +77,9 @@ class DQNAgent(DQNBaseAgent):
     def update_behavior_network(self):
         batch = self.replay_buffer.sample(self.batch_size, self.rng)
         if self.double:
-            targets = double_dqn_target(batch, self.q_net, self.target_q_net, self.gamma)
+            targets = double_dqn_target(batch, self.q_net, self.target_q_net, self.bootstrap_discount)
         else:
-            targets = td_target(batch, self.target_q_net, self.gamma)
+            targets = td_target(batch, self.target_q_net, self.bootstrap_discount)
         return {"loss": dqn_update(self.q_net, self.optimizer, batch, targets, self.max_grad_norm)}
 
     def update_target_network(self):
@@ -87,42 +89,36 @@ class DQNAgent(DQNBaseAgent):
             hard_update(self.target_q_net, self.q_net)
 
 
-def build_dqn_agent(env, hyperparameters: dict, total_steps: int, seed: int, device=None, metrics=None) -> DQNAgent:
-    """A ``DQNAgent`` configured by a registry entry's hyperparameters.
+def build_dqn_agent(env, hyperparameters: dict | DQNConfig, total_steps: int, seed: int, device=None,
+                    metrics=None) -> DQNAgent:
+    """A ``DQNAgent`` for a run of ``total_steps``, configured by a registry entry's hyperparameters.
 
     Vector observations get a ``QNetwork`` of ``hidden`` sizes and a ``ReplayBuffer``;
-    frame stacks ``(k, 84, 84)`` get the Nature CNN and the ``FrameReplayBuffer``.
-    ``hyperparameters``: hidden (vector tasks), lr, batch_size, buffer_size, gamma, epsilon_start,
-    epsilon_end, decay_fraction (of ``total_steps``), double, max_grad_norm; the target network's
-    periodic sync ``target_update_every`` or Polyak's ``tau``; optionally ``lr_end``, where the
-    learning rate arrives, linearly, at the last step; ``adam_eps``; for frame stacks ``n_step``,
-    the number of rewards each sampled transition sums (n-step returns).
+    frame stacks ``(k, 84, 84)`` get the Nature CNN and the ``FrameReplayBuffer``, which with
+    ``n_step`` > 1 sums that many rewards per sampled transition. The names are
+    :class:`rl_course.config.DQNConfig`'s; ε and the learning rate follow their schedules over ``total_steps``.
     """
-    h = hyperparameters
+    h = DQNConfig.from_hyperparameters(hyperparameters)
     observation_shape, n_actions = env.observation_space.shape, env.action_space.n
-    n_step = h.get("n_step", 1)
     torch.manual_seed(seed)
     if len(observation_shape) == 3:
         q_net = NatureCNN(n_actions, stack_size=observation_shape[0])
-        buffer = FrameReplayBuffer(h["buffer_size"], observation_shape[1:], observation_shape[0], device=device,
-                                   n_step=n_step, gamma=h["gamma"])
-    elif n_step != 1:
-        raise ValueError(f"n_step={n_step}: n-step returns are sampled by the frame buffer only; "
+        buffer = FrameReplayBuffer(h.buffer_size, observation_shape[1:], observation_shape[0], device=device,
+                                   n_step=h.n_step, gamma=h.gamma)
+    elif h.n_step != 1:
+        raise ValueError(f"n_step={h.n_step}: n-step returns are sampled by the frame buffer only; "
                          "drop n_step for a task with vector observations")
     else:
-        q_net = QNetwork(observation_shape[0], n_actions, tuple(h["hidden"]))
-        buffer = ReplayBuffer(h["buffer_size"], observation_shape, device=device)
-    if ("tau" in h) == ("target_update_every" in h):
-        raise ValueError("give the target network one rule: target_update_every (a periodic sync) or tau (Polyak)")
-    target = {"tau": h["tau"]} if "tau" in h else {"target_update_every": h["target_update_every"]}
+        q_net = QNetwork(observation_shape[0], n_actions, h.hidden)
+        buffer = ReplayBuffer(h.buffer_size, observation_shape, device=device)
+    target = {"tau": h.tau} if h.tau is not None else {"target_update_every": h.target_update_every}
     lr_at = None
-    if "lr_end" in h:  # epsilon's linear schedule, over the whole run
-        lr_at = lambda step: linear_epsilon(step, total_steps, h["lr"], h["lr_end"], 1.0)
-    # the buffer sums the n rewards in between; the target discounts what it bootstraps by gamma^n
-    agent = DQNAgent(env, buffer, q_net, seed, gamma=h["gamma"] ** n_step, lr=h["lr"], lr_at=lr_at,
-                     batch_size=h["batch_size"], max_grad_norm=h["max_grad_norm"], adam_eps=h.get("adam_eps", 1e-8),
+    if h.lr_end is not None:  # linearly over the whole run
+        lr_at = lambda step: schedules.linear(step, 0, total_steps, h.lr, h.lr_end)
+    agent = DQNAgent(env, buffer, q_net, seed, gamma=h.gamma, n_step=h.n_step, lr=h.lr, lr_at=lr_at,
+                     batch_size=h.batch_size, max_grad_norm=h.max_grad_norm, adam_eps=h.adam_eps,
                      device=device, metrics=metrics, **target,
-                     epsilon_at=lambda step: linear_epsilon(step, total_steps, h["epsilon_start"], h["epsilon_end"],
-                                                            h["decay_fraction"]))
-    agent.double = h["double"]
+                     epsilon_at=lambda step: linear_epsilon(step, total_steps, h.epsilon_start, h.epsilon_end,
+                                                            h.decay_fraction))
+    agent.double = h.double
     return agent

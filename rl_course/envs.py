@@ -49,7 +49,7 @@ def make_atari(env_id: str = "ALE/Pong-v5", stack_size: int | None = None, **mak
     over the last two, against flicker), up to 30 no-op actions after reset
     (varied starts). The emulator's own frame skip is turned off, since the
     wrapper does it. With ``stack_size`` the observations are gymnasium's
-    frame stacks ``(k, 84, 84)``; without, single frames for ``FrameStack``.
+    frame stacks ``(k, 84, 84)``; without, single frames (to stack yourself, as notebook 03 does).
     Scaling to [0, 1] happens inside the network, so buffers stay uint8.
     """
     import ale_py  # registers the ALE/ environments with gymnasium

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rl_course.checkpoints import atomic_write
+from rl_course.files import atomic_write
 
 
 class MetricsLog:
@@ -37,7 +37,8 @@ class MetricsLog:
             try:
                 from torch.utils.tensorboard import SummaryWriter
             except ImportError as error:
-                raise ImportError("TensorBoard logging needs the tensorboard package: pip install tensorboard") from error
+                raise ImportError("TensorBoard logging needs the tensorboard package: pip install "
+                                  "tensorboard") from error
             self._writer = SummaryWriter(str(self.folder))
 
     def log(self, step: int, **values: float) -> None:

@@ -9,11 +9,16 @@ class GaussianNoise:
     """Independent N(0, sigma^2) per action dimension (TD3's exploration, Fujimoto et al. 2018)."""
 
     def __init__(self, action_dim: int, sigma: float | np.ndarray, seed: int):
-        self.action_dim, self.sigma = action_dim, np.broadcast_to(np.asarray(sigma, dtype=np.float64), (action_dim,))
+        self.action_dim = action_dim
+        self.set_sigma(sigma)
         self.rng = np.random.default_rng(seed)
 
     def reset(self) -> None:
         """Nothing to forget at an episode start: each draw is independent."""
+
+    def set_sigma(self, sigma: float) -> None:
+        """The standard deviation of the draws from now on (a decayed exploration)."""
+        self.sigma = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (self.action_dim,))
 
     def sample(self) -> np.ndarray:
         return self.rng.normal(0.0, self.sigma)

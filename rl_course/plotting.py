@@ -99,7 +99,8 @@ def plot_q_table(q_table: np.ndarray, tiles: np.ndarray, arrows: str = FROZENLAK
     fig = new_figure((0.55 * n_cols + 1.2, 0.55 * n_rows + 0.6))
     ax = fig.add_subplot()
     # terminal tiles have no value to learn: grey, so they do not stretch the colour scale
-    image = ax.imshow(np.ma.masked_array(values, is_terminal), cmap=plt.colormaps["viridis"].with_extremes(bad="lightgrey"))
+    image = ax.imshow(np.ma.masked_array(values, is_terminal),
+                      cmap=plt.colormaps["viridis"].with_extremes(bad="lightgrey"))
     fig.colorbar(image, ax=ax, label="max Q(s, a)", shrink=0.8)
     greedy = q_table.argmax(axis=1).reshape(n_rows, n_cols)
     for r in range(n_rows):

@@ -5,7 +5,7 @@ Three changes to DDPG, each against the critic's overestimation:
 - clipped double-Q: the target takes the *smaller* of two target critics;
 - target policy smoothing: the target action is the target actor's plus
   clipped Gaussian noise, so the critic cannot exploit a sharp peak of Q;
-- delayed policy updates: the actor and the targets move every ``update_freq``
+- delayed policy updates: the actor and the targets move every ``policy_delay``
   critic steps, once the critics have caught up.
 
 The notebook's solutions are these functions, statement for statement (a test
@@ -22,8 +22,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from rl_course import schedules
 from rl_course.agents import TD3BaseAgent
 from rl_course.buffers import Batch, FrameReplayBuffer, ReplayBuffer
+from rl_course.config import TD3Config
 from rl_course.ddpg import actor_loss
 from rl_course.networks import Actor, Critic, PixelActor, PixelCritic
 from rl_course.noise import GaussianNoise
@@ -102,7 +104,7 @@ class TD3Agent(TD3BaseAgent):
 
     ``twin_q=False``: the target uses critic 1 alone (DDPG's overestimating target).
     ``target_smoothing=False``: the target action is mu'(s') without noise.
-    ``update_freq=1``: no policy delay.
+    ``policy_delay=1``: no policy delay.
     """
 
     twin_q = True
@@ -138,30 +140,36 @@ class TD3Agent(TD3BaseAgent):
         return losses
 
 
-def build_td3_agent(env, hyperparameters: dict, seed: int, device=None, metrics=None) -> TD3Agent:
-    """A ``TD3Agent`` configured by a registry entry's hyperparameters.
+def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, seed: int, device=None,
+                    metrics=None) -> TD3Agent:
+    """A ``TD3Agent`` for a run of ``total_steps``, configured by a registry entry's hyperparameters.
 
     Vector observations get MLP networks of ``hidden`` sizes; frame stacks
     ``(k, 64, 64)`` get the pixel networks (the actor on critic 1's encoder) and the frame replay buffer.
-    ``hyperparameters``: hidden, lr_actor, lr_critic, batch_size, buffer_size, gamma, tau,
-    noise_sigma, target_noise, noise_clip, update_freq, and optionally saturation_penalty (default 0).
+    The names are :class:`rl_course.config.TD3Config`'s; a decayed exploration noise follows its
+    schedule over ``total_steps``.
     """
-    h = hyperparameters
+    h = TD3Config.from_hyperparameters(hyperparameters)
     observation_shape, action_space = env.observation_space.shape, env.action_space
     action_dim = action_space.shape[0]
     torch.manual_seed(seed)
     if len(observation_shape) == 3:
         stack_size = observation_shape[0]
-        critics = [PixelCritic(action_dim, stack_size, tuple(h["hidden"])) for _ in range(2)]
-        actor = PixelActor(action_space.low, action_space.high, stack_size, tuple(h["hidden"]), critics[0].encoder)
-        buffer = FrameReplayBuffer(h["buffer_size"], observation_shape[1:], stack_size, action_space.shape,
+        critics = [PixelCritic(action_dim, stack_size, h.hidden) for _ in range(2)]
+        actor = PixelActor(action_space.low, action_space.high, stack_size, h.hidden, critics[0].encoder)
+        buffer = FrameReplayBuffer(h.buffer_size, observation_shape[1:], stack_size, action_space.shape,
                                    action_dtype=np.float32, device=device)
     else:
-        actor, *critics = vector_networks(observation_shape[0], action_space.low, action_space.high, tuple(h["hidden"]))
-        buffer = ReplayBuffer(h["buffer_size"], observation_shape, action_space.shape, action_dtype=np.float32,
+        actor, *critics = vector_networks(observation_shape[0], action_space.low, action_space.high, h.hidden)
+        buffer = ReplayBuffer(h.buffer_size, observation_shape, action_space.shape, action_dtype=np.float32,
                               device=device)
-    noise = GaussianNoise(action_dim, h["noise_sigma"], seed)
-    return TD3Agent(env, buffer, actor, *critics, noise, seed, gamma=h["gamma"], tau=h["tau"],
-                    lr_actor=h["lr_actor"], lr_critic=h["lr_critic"], batch_size=h["batch_size"],
-                    update_freq=h["update_freq"], target_noise=h["target_noise"], noise_clip=h["noise_clip"],
-                    saturation_penalty=h.get("saturation_penalty", 0.0), device=device, metrics=metrics)
+    noise = GaussianNoise(action_dim, h.noise_sigma, seed)
+    noise_schedule = None
+    if h.noise_sigma_end is not None:
+        noise_schedule = lambda step: schedules.linear(step, h.noise_decay_from * total_steps, total_steps,
+                                                       h.noise_sigma, h.noise_sigma_end)
+    return TD3Agent(env, buffer, actor, *critics, noise, seed, gamma=h.gamma, tau=h.tau,
+                    lr_actor=h.lr_actor, lr_critic=h.lr_critic, batch_size=h.batch_size,
+                    policy_delay=h.policy_delay, target_noise=h.target_noise, noise_clip=h.noise_clip,
+                    saturation_penalty=h.saturation_penalty, noise_schedule=noise_schedule,
+                    device=device, metrics=metrics)

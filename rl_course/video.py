@@ -1,16 +1,26 @@
-"""Record an episode to a small mp4 and embed it so it plays in the notebook and in the saved file."""
+"""Record an episode and show it as an animated PNG, which plays wherever the saved notebook is opened.
+
+A notebook output of type ``image/png`` is shown by every viewer (JupyterLab, a repository's web view,
+nbviewer, VS Code), trusted or not, and browsers play a PNG's animation frames. An mp4 in a
+``<video>`` is about a tenth of the size, but JupyterLab plays it only in a trusted notebook (its
+sanitizer strips the ``data:`` source of an untrusted one) and a repository's web view not at all.
+"""
 
 from __future__ import annotations
 
 import base64
+import io
 import tempfile
-from pathlib import Path
 from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 import imageio_ffmpeg
 import numpy as np
-from IPython.display import HTML
+from IPython.display import HTML, Image
+from PIL import Image as PILImage
+
+PALETTE_COLORS = 64  # one palette for the whole episode: a third of the size of full colour, sharp edges kept
 
 
 def record_episode(env: gym.Env, policy: Callable, seed: int, max_steps: int | None = None) -> list[np.ndarray]:
@@ -53,11 +63,37 @@ def embed_mp4(video: bytes, width: int = 320) -> HTML:
                 f'<source src="data:video/mp4;base64,{data}" type="video/mp4"></video>')
 
 
-def show_episode(env: gym.Env, policy: Callable, seed: int, fps: int = 10, width: int = 320,
-                 max_steps: int | None = None, downscale: int = 1) -> HTML:
-    """Record one seeded episode of ``policy`` and embed it: the notebook's video cell in one call.
+def encode_animated_png(frames: list[np.ndarray], fps: float = 10) -> bytes:
+    """Animated PNG bytes of ``frames`` ``(height, width, 3)`` uint8, looping, ``fps`` frames a second.
 
-    ``downscale`` keeps every n-th pixel row and column, for a smaller file.
+    The frames share one palette of :data:`PALETTE_COLORS`, chosen from frames across the whole
+    episode, so a colour that shows up late (a score, a finish line) is in it; each frame stores
+    only the rectangle that changed since the one before.
     """
-    frames = [frame[::downscale, ::downscale] for frame in record_episode(env, policy, seed, max_steps)]
-    return embed_mp4(encode_mp4(frames, fps=fps), width=width)
+    if not frames:
+        raise ValueError("encode_animated_png needs at least one frame")
+    images = [PILImage.fromarray(np.ascontiguousarray(frame)) for frame in frames]
+    samples = images[::max(1, len(images) // 16)]
+    sheet = PILImage.new("RGB", (samples[0].width, samples[0].height * len(samples)))
+    for row, image in enumerate(samples):
+        sheet.paste(image, (0, row * image.height))
+    palette = sheet.quantize(PALETTE_COLORS, method=PILImage.Quantize.MEDIANCUT)
+    indexed = [image.quantize(palette=palette, dither=PILImage.Dither.NONE) for image in images]
+    buffer = io.BytesIO()
+    indexed[0].save(buffer, format="PNG", save_all=True, append_images=indexed[1:], duration=1000 / fps, loop=0)
+    return buffer.getvalue()
+
+
+def show_episode(env: gym.Env, policy: Callable, seed: int, fps: float = 10, width: int = 320,
+                 max_steps: int | None = None, downscale: int = 1, every: int = 1,
+                 as_mp4: bool = False) -> Image | HTML:
+    """Record one seeded episode of ``policy`` and show it: the notebook's video cell in one call.
+
+    ``downscale`` keeps every n-th pixel row and column and ``every`` every n-th frame, for a smaller
+    file (``fps`` is the playback rate of the frames kept). The default is an animated PNG, which plays
+    in every viewer; ``as_mp4`` embeds an mp4 instead, smaller, for a notebook you trust.
+    """
+    frames = [frame[::downscale, ::downscale] for frame in record_episode(env, policy, seed, max_steps)[::every]]
+    if as_mp4:
+        return embed_mp4(encode_mp4(frames, fps=fps), width=width)
+    return Image(data=encode_animated_png(frames, fps=fps), format="png", width=width)

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from rl_course import ablations, pretrained
+from rl_course.instructor import ablations as instructor_ablations
+from rl_course.instructor import training
 from tests.test_tools import tiny_td3_entry
 
 STUDIES = {"twin Q": {"TD3": {}, "single Q": {"twin_q": False}},
-           "policy delay": {"d=1": {"update_freq": 1}, "d=2": {}}}
+           "policy delay": {"d=1": {"policy_delay": 1}, "d=2": {}}}
 
 
 @pytest.fixture
@@ -28,11 +30,11 @@ def tiny(tmp_path, monkeypatch):
 
 
 def test_each_distinct_variant_trains_once_and_a_default_is_the_entry_s_own_run(tiny, tmp_path):
-    with pytest.raises(FileNotFoundError, match="reproduce it with `python -m rl_course.pretrained ablate tiny`"):
+    with pytest.raises(FileNotFoundError, match=r"reproduce it with `python -m rl_course.pretrained ablate tiny`"):
         ablations.load_ablations("tiny")
-    block = ablations.ablate("tiny", tmp_path / "runs", jobs=2)
+    block = instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=2)
     assert sorted(path.name for path in (tmp_path / "runs").iterdir()) == [
-        "tiny-ablation-default.pt", "tiny-ablation-twin_q=False.pt", "tiny-ablation-update_freq=1.pt"]
+        "tiny-ablation-default.pt", "tiny-ablation-policy_delay=1.pt", "tiny-ablation-twin_q=False.pt"]
     assert block["wall_time_s"] > 0 and block["hardware"].endswith("2 run(s) at a time")
     assert pretrained.entry_of("tiny")["ablations"] == block  # written back to the registry
 
@@ -45,11 +47,11 @@ def test_each_distinct_variant_trains_once_and_a_default_is_the_entry_s_own_run(
     assert not np.array_equal(runs["twin Q", "single Q"]["eval_return"][1], default)  # a switch changes the run
     assert not np.array_equal(runs["policy delay", "d=1"]["eval_return"][1], default)
     # the default variant is the entry's own run, as notebook 05 takes it from its section 7
-    own = pretrained._train_deep("tiny", tiny, pretrained.DEEP_BUILDERS["td3"], tmp_path / "own")
+    own = training._train_deep("tiny", tiny, training.DEEP_BUILDERS["td3"], tmp_path / "own")
     np.testing.assert_allclose(own["curves"][0], default, rtol=1e-6)
     np.testing.assert_allclose(own["episode_returns"], runs["twin Q", "TD3"]["episode_return"][1], rtol=1e-6)
 
-    ablations.ablate("tiny", tmp_path / "runs", jobs=1)  # finished runs are read back, not trained again
+    instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=1)  # finished runs are read back, not trained again
     for key, series in ablations.load_ablations("tiny").items():
         for metric, (metric_steps, values) in series.items():
             np.testing.assert_array_equal(metric_steps, runs[key][metric][0])
@@ -60,9 +62,9 @@ def test_an_interrupted_run_resumes_where_it_stopped(tiny, tmp_path, training_st
     whole, stopped = json.loads(json.dumps(tiny)), json.loads(json.dumps(tiny))
     whole["ablations"]["steps"] = 400
     stopped["ablations"]["steps"] = 200  # a first session that ends at step 200 (an episode's end), then a second
-    uninterrupted = ablations.train_run(whole, {"twin_q": False}, tmp_path / "a.pt")
-    ablations.train_run(stopped, {"twin_q": False}, tmp_path / "b.pt")
-    resumed = ablations.train_run(whole, {"twin_q": False}, tmp_path / "b.pt")
+    uninterrupted = instructor_ablations.train_run(whole, {"twin_q": False}, tmp_path / "a.pt")
+    instructor_ablations.train_run(stopped, {"twin_q": False}, tmp_path / "b.pt")
+    resumed = instructor_ablations.train_run(whole, {"twin_q": False}, tmp_path / "b.pt")
     assert training_starts == [0, 0, 200]  # the second session went on from the checkpoint
     for metric in ablations.LOGGED:
         for one_piece, two_pieces in zip(uninterrupted[0][metric], resumed[0][metric]):

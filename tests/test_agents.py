@@ -8,7 +8,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from rl_course import ddpg, dqn, pretrained
+from rl_course import ddpg, dqn, pretrained, schedules, td3
 from rl_course.agents import DQNBaseAgent, TD3BaseAgent, hard_update, soft_update
 from rl_course.buffers import ReplayBuffer
 from rl_course.networks import Actor, Critic, mlp
@@ -26,7 +26,8 @@ class TinyDQN(DQNBaseAgent):
     def update_behavior_network(self):
         batch = self.replay_buffer.sample(self.batch_size, self.rng)
         with torch.no_grad():
-            target = batch.rewards + self.gamma * (1 - batch.terminated) * self.target_q_net(batch.next_observations).max(1).values
+            target = (batch.rewards
+                      + self.gamma * (1 - batch.terminated) * self.target_q_net(batch.next_observations).max(1).values)
         q = self.q_net(batch.observations).gather(1, batch.actions[:, None]).squeeze(1)
         loss = F.smooth_l1_loss(q, target)
         self.optimizer.zero_grad()
@@ -88,7 +89,8 @@ def test_a_checkpoint_counts_the_training_time_up_to_itself(tmp_path, monkeypatc
     agent.env.step = step_one_second
     monkeypatch.setattr("rl_course.agents.time.perf_counter", lambda: clock[0])
     counted = []  # (steps, seconds) as each checkpoint saw them
-    monkeypatch.setattr(agent, "save_checkpoint", lambda path: counted.append((agent.total_time_step, agent.train_seconds)))
+    monkeypatch.setattr(agent, "save_checkpoint",
+                        lambda path: counted.append((agent.total_time_step, agent.train_seconds)))
     agent.train(300, warmup_steps=50, checkpoint_path=tmp_path / "run.pt", checkpoint_every=100, progress=False)
     assert len(counted) >= 3 and all(seconds == steps for steps, seconds in counted), counted
 
@@ -104,7 +106,8 @@ def test_a_snapshot_of_the_weights_is_saved_at_every_evaluation(tmp_path):
     agent.evaluate = evaluate_and_remember
     agent.train(300, warmup_steps=50, eval_every=100, eval_seeds=[0], eval_env=gym.make("CartPole-v1"),
                 snapshot_dir=tmp_path / "snapshots", snapshot_names=["q_net"], progress=False)
-    assert sorted(path.name for path in (tmp_path / "snapshots").iterdir()) == ["step100.pt", "step200.pt", "step300.pt"]
+    assert (sorted(path.name for path in (tmp_path / "snapshots").iterdir())
+            == ["step100.pt", "step200.pt", "step300.pt"])
     for step, weights in weights_at.items():
         saved = torch.load(tmp_path / "snapshots" / f"step{step}.pt", weights_only=True)["networks"]
         assert list(saved) == ["q_net"]
@@ -146,7 +149,8 @@ def test_actor_and_twin_critics_round_trip_each_into_its_own_network(tmp_path):
     for name in ("actor_net", "critic_net1", "critic_net2"):
         for a, b in zip(original.networks[name].parameters(), loaded.networks[name].parameters()):
             assert torch.equal(a, b), name
-    critic1, critic2 = (torch.cat([p.flatten() for p in loaded.networks[n].parameters()]) for n in ("critic_net1", "critic_net2"))
+    critic1, critic2 = (torch.cat([p.flatten() for p in loaded.networks[n].parameters()])
+                        for n in ("critic_net1", "critic_net2"))
     assert not torch.equal(critic1, critic2)
     observation = torch.zeros(1, 3)
     assert torch.equal(loaded.actor_net(observation), original.actor_net(observation))
@@ -166,7 +170,7 @@ def test_weights_for_a_network_the_agent_lacks_are_refused(tmp_path):
         make_td3().save(tmp_path / "x.pt", names=["actor"])
 
 
-def test_td3_targets_follow_only_every_update_freq_steps():
+def test_td3_targets_follow_only_every_policy_delay_steps():
     agent = make_td3()
     with torch.no_grad():
         for p in agent.actor_net.parameters():
@@ -183,10 +187,10 @@ def test_td3_targets_follow_only_every_update_freq_steps():
 
 def test_td3_refuses_to_learn_less_often_than_every_step_while_its_policy_delay_counts_steps():
     agent = make_td3()
-    with pytest.raises(ValueError, match="with update_every=2, update_freq=2 would no longer mean"):
+    with pytest.raises(ValueError, match="with update_every=2, policy_delay=2 would no longer mean"):
         agent.train(10, update_every=2, progress=False)
     assert agent.total_time_step == 0
-    agent.update_freq = 1  # no delay: learning every other step is then well defined
+    agent.policy_delay = 1  # no delay: learning every other step is then well defined
     agent.train(4, warmup_steps=2, update_every=2, progress=False)
     assert agent.total_time_step == 4
 
@@ -228,7 +232,7 @@ def test_evaluating_during_training_needs_its_own_env():
 def test_ddpg_learning_steps_leave_the_targets_to_the_soft_update():
     from rl_course import ddpg, pretrained
     env = gym.make("Pendulum-v1")
-    agent = ddpg.build_ddpg_agent(env, pretrained.entry_of("pendulum-ddpg")["hyperparameters"], seed=0)
+    agent = ddpg.build_ddpg_agent(env, pretrained.entry_of("pendulum-ddpg")["hyperparameters"], 1000, seed=0)
     agent.train(300, warmup_steps=300, progress=False)  # fill the buffer with random actions, no learning yet
     targets = {n: [p.clone() for p in agent.networks[n].parameters()] for n in ("target_actor", "target_critic")}
     actor_before = [p.clone() for p in agent.actor.parameters()]
@@ -268,7 +272,8 @@ def test_a_pixel_dqn_bootstraps_n_steps_ahead_with_gamma_to_the_n():
          "max_grad_norm": 10.0}
     agent = build_dqn_agent(make_atari("ALE/Pong-v5", stack_size=4), h, total_steps=100, seed=0)
     assert (agent.replay_buffer.n_step, agent.replay_buffer.gamma) == (3, 0.9)
-    assert agent.gamma == pytest.approx(0.9 ** 3) and agent.optimizer.param_groups[0]["eps"] == 1.5e-4
+    assert (agent.gamma, agent.n_step, agent.bootstrap_discount) == (0.9, 3, pytest.approx(0.9 ** 3))
+    assert agent.optimizer.param_groups[0]["eps"] == 1.5e-4
     agent.train(100, warmup_steps=90, update_every=2, progress=False)  # a loss is logged every 100 steps
     assert len(agent.metrics.history["loss"]) == 1
 
@@ -276,7 +281,8 @@ def test_a_pixel_dqn_bootstraps_n_steps_ahead_with_gamma_to_the_n():
 @pytest.mark.parametrize("tau", [0.0, -0.1, 1.5])
 def test_a_polyak_rate_outside_0_to_1_is_refused(tau):
     with pytest.raises(ValueError, match=r"in \(0, 1\]"):
-        TinyDQN(gym.make("CartPole-v1"), ReplayBuffer(10, (4,)), mlp([4, 8, 2]), 0, epsilon_at=lambda step: 0.1, tau=tau)
+        TinyDQN(gym.make("CartPole-v1"), ReplayBuffer(10, (4,)), mlp([4, 8, 2]), 0, epsilon_at=lambda step: 0.1,
+                tau=tau)
 
 
 def test_the_saturation_penalty_pulls_a_saturated_actor_back_where_the_critic_reaches_it():
@@ -303,7 +309,7 @@ def make_ou_ddpg(seed=0):
     """DDPG on Pendulum with Ornstein-Uhlenbeck noise, small enough to train in seconds."""
     hyperparameters = {**pretrained.entry_of("pendulum-ddpg")["hyperparameters"], "noise": "ou", "noise_sigma": 0.3,
                        "hidden": [16], "batch_size": 16, "buffer_size": 2000}
-    return ddpg.build_ddpg_agent(gym.make("Pendulum-v1"), hyperparameters, seed)
+    return ddpg.build_ddpg_agent(gym.make("Pendulum-v1"), hyperparameters, 1000, seed)
 
 
 def test_the_ou_noise_starts_every_training_episode_at_mu():
@@ -319,7 +325,8 @@ def test_the_ou_noise_starts_every_training_episode_at_mu():
 def test_a_ddpg_run_with_ou_noise_resumes_exactly(tmp_path, training_starts):
     uninterrupted = make_ou_ddpg()
     kept, save = [], uninterrupted.save_checkpoint
-    uninterrupted.save_checkpoint = lambda path: (save(path), kept.append(shutil.copy(path, tmp_path / f"{len(kept)}.pt")))
+    uninterrupted.save_checkpoint = lambda path: (save(path),
+                                                  kept.append(shutil.copy(path, tmp_path / f"{len(kept)}.pt")))
     uninterrupted.train(700, warmup_steps=50, checkpoint_path=tmp_path / "run.pt", checkpoint_every=250,
                         progress=False)
     resumed = make_ou_ddpg()
@@ -339,3 +346,28 @@ def test_the_ou_noise_state_is_in_the_checkpoint(tmp_path):
     resumed = make_ou_ddpg()
     resumed.load_checkpoint(tmp_path / "run.pt")
     assert np.array_equal(resumed.noise.state, [0.7]) and np.array_equal(resumed.noise.sample(), agent.noise.sample())
+
+
+def test_a_linear_schedule_holds_then_moves_then_holds():
+    assert [schedules.linear(step, 100, 200, 0.1, 0.02) for step in (0, 100, 150, 200, 300)] == pytest.approx(
+        [0.1, 0.1, 0.06, 0.02, 0.02])
+    with pytest.raises(ValueError, match="ends after it starts"):
+        schedules.linear(0, 200, 200, 0.1, 0.02)
+
+
+def small_td3_hyperparameters(**changes):
+    h = {**pretrained.entry_of("bipedal-td3")["hyperparameters"], "hidden": [16], "batch_size": 8, "buffer_size": 2000}
+    return {**h, **changes}
+
+
+def test_td3_noise_decays_over_the_last_part_of_the_run_episode_by_episode():
+    h = small_td3_hyperparameters(noise_sigma=0.1, noise_sigma_end=0.02, noise_decay_from=0.5)
+    agent = td3.build_td3_agent(gym.make("Pendulum-v1"), h, 1000, seed=0)  # Pendulum: 200 steps an episode
+    sigmas = []
+    set_sigma = agent.noise.set_sigma
+    agent.noise.set_sigma = lambda sigma: (set_sigma(sigma), sigmas.append((agent.total_time_step, sigma)))
+    agent.train(1000, warmup_steps=100, progress=False)
+    assert [step for step, _ in sigmas] == [0, 200, 400, 600, 800, 1000]
+    assert [sigma for _, sigma in sigmas] == pytest.approx([0.1, 0.1, 0.1, 0.084, 0.052, 0.02])
+    with pytest.raises(ValueError, match="needs both noise_sigma_end and noise_decay_from"):
+        td3.build_td3_agent(gym.make("Pendulum-v1"), small_td3_hyperparameters(noise_sigma_end=0.02), 1000, seed=0)

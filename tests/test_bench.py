@@ -4,18 +4,19 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 import torch
 
-from rl_course.bench import runs
-from rl_course.buffers import FrameReplayBuffer
+from rl_course.instructor.bench import runs
+from rl_course.networks import frames_to_unit_range
 from tests.conftest import ROOT
 
 
 def test_buffers_benchmark_prints_a_table_and_its_json_figures():
-    pytest.importorskip("stable_baselines3", reason="the benchmark compares with Stable-Baselines3: pip install -e .[bench]")
-    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "buffers", "--capacity", "2000", "--samples", "50"],
+    pytest.importorskip("stable_baselines3",
+                        reason="the benchmark compares with Stable-Baselines3: pip install -e .[bench]")
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.bench", "buffers", "--capacity", "2000",
+                           "--samples", "50"],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
@@ -26,7 +27,7 @@ def test_buffers_benchmark_prints_a_table_and_its_json_figures():
 
 
 def test_runs_benchmark_times_each_long_run():
-    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "runs", "--updates", "1", "--layouts"],
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.bench", "runs", "--updates", "1", "--layouts"],
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr
     figures = json.loads(done.stdout.strip().splitlines()[-1])
@@ -36,26 +37,22 @@ def test_runs_benchmark_times_each_long_run():
     assert [row["threads"] for row in figures["runs"]] == [2, 1, 1]  # each entry's own torch_threads
 
 
-def test_the_layout_comparison_samples_standard_stacks_and_restores_channels_last():
-    buffer = FrameReplayBuffer(20, (84, 84), 4)
-    stack = np.zeros((4, 84, 84), dtype=np.uint8)
-    for t in range(10):
-        buffer.add(stack, 0, 0.0, stack, False, False)
-    rng = np.random.default_rng(0)
+def test_the_layout_comparison_scales_standard_stacks_and_restores_channels_last():
+    stacks = torch.zeros((4, 4, 84, 84), dtype=torch.uint8)
     with runs.stack_layout("standard"):
-        assert buffer.sample(4, rng).observations.is_contiguous()
-    assert buffer.sample(4, rng).observations.is_contiguous(memory_format=torch.channels_last)
+        assert frames_to_unit_range(stacks).is_contiguous()
+    assert frames_to_unit_range(stacks.clone()).is_contiguous(memory_format=torch.channels_last)
 
 
 def test_runs_benchmark_refuses_zero_threads():
-    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "runs", "--threads", "0"],
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.bench", "runs", "--threads", "0"],
                           capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert done.returncode == 2 and "--threads and --updates must be at least 1" in done.stderr
 
 
 def test_carracing_benchmark_times_both_designs_of_the_real_training_loop():
-    done = subprocess.run([sys.executable, "-m", "rl_course.bench", "carracing", "--steps", "4", "--rounds", "2",
-                           "--warmup", "70"], capture_output=True, text=True, cwd=ROOT, timeout=300)
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.bench", "carracing", "--steps", "4",
+                           "--rounds", "2", "--warmup", "70"], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
     figures = json.loads(lines[-1])

@@ -3,7 +3,6 @@ import random
 import subprocess
 import sys
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -13,21 +12,30 @@ from tests.conftest import ROOT
 
 
 def test_budget_follows_the_environment_variable(monkeypatch):
-    monkeypatch.setenv("RL_COURSE_BUDGET", "quick")
-    assert rl_course.budget().pick(quick=1, full=2) == 1
-    monkeypatch.setenv("RL_COURSE_BUDGET", "FULL")
-    assert rl_course.budget().pick(quick=1, full=2) == 2
+    for name, expected in {"quick": 1, "LAB": 2, "full": 3}.items():
+        monkeypatch.setenv("RL_COURSE_BUDGET", name)
+        assert rl_course.budget().pick(quick=1, lab=2, full=3) == expected
 
 
-def test_budget_defaults_to_full_outside_tests(monkeypatch):
+def test_the_lab_budget_is_the_default_and_is_the_full_one_where_a_notebook_gives_no_lab_value(monkeypatch):
     monkeypatch.delenv("RL_COURSE_BUDGET", raising=False)
-    assert rl_course.budget().name == "full"
+    assert rl_course.budget().name == "lab"
+    assert rl_course.budget().pick(quick=1, full=3) == 3
 
 
 def test_a_misspelt_budget_says_how_to_fix_it(monkeypatch):
     monkeypatch.setenv("RL_COURSE_BUDGET", "fast")
-    with pytest.raises(ValueError, match="must be 'quick' or 'full', got 'fast'"):
+    with pytest.raises(ValueError, match="must be one of 'quick', 'lab', 'full', got 'fast'"):
         rl_course.budget()
+
+
+def test_a_training_cell_says_how_long_it_will_take_at_the_rate_of_the_shipped_run(capsys):
+    entry = {"steps": 6_000, "wall_time_s": 100.0, "hardware": "a 2-core laptop"}
+    rl_course.Budget("lab").announce("three runs", 54_000, entry)
+    assert capsys.readouterr().out == ("three runs: 54,000 steps at the lab budget, about 15 min at 60 steps/s "
+                                       "(the shipped run's rate on a 2-core laptop)\n")
+    rl_course.Budget("quick").announce("one run", 600, entry)
+    assert "under a minute" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("chosen, expected", [(None, "quick"), ("full", "full")])
@@ -54,11 +62,3 @@ def test_seed_everything_repeats_python_numpy_and_torch():
 def test_seed_everything_rejects_bad_seeds(bad):
     with pytest.raises(ValueError, match="non-negative integer"):
         rl_course.seed_everything(bad)
-
-
-def test_seed_env_repeats_resets_and_action_samples():
-    def rollout():
-        env = gym.make("FrozenLake-v1")
-        observation, _ = rl_course.seed_env(env, 5)
-        return observation, [env.action_space.sample() for _ in range(10)]
-    assert rollout() == rollout()

@@ -10,7 +10,8 @@ import torch
 
 from rl_course.buffers import FrameReplayBuffer, ReplayBuffer
 from rl_course.envs import CarRacingPreprocessing, make_atari
-from rl_course.frames import FrameStack
+from rl_course.instructor.bench.buffers import FrameStack
+from rl_course.networks import frames_to_unit_range
 
 
 # ----------------------------------------------------------------- vector buffer
@@ -130,7 +131,7 @@ def test_frame_buffer_matches_the_acting_frame_stack():
 
 
 @pytest.mark.parametrize("n_step", [1, 3])
-def test_frame_buffer_samples_stacks_laid_out_channels_last(n_step):
+def test_a_sampled_batch_is_scaled_into_the_channels_last_layout_and_one_observation_stays_as_it_is(n_step):
     buffer = FrameReplayBuffer(50, (84, 84), 4, n_step=n_step)
     rng = np.random.default_rng(0)
     obs = rng.integers(0, 256, (4, 84, 84), dtype=np.uint8)
@@ -140,9 +141,13 @@ def test_frame_buffer_samples_stacks_laid_out_channels_last(n_step):
         obs = next_obs
     batch = buffer.sample(8, rng)
     for stacks in (batch.observations, batch.next_observations):
-        assert stacks.shape == (8, 4, 84, 84)
-        assert stacks.is_contiguous(memory_format=torch.channels_last)
-        assert stacks.float().is_contiguous(memory_format=torch.channels_last)
+        assert stacks.shape == (8, 4, 84, 84) and stacks.dtype == torch.uint8
+        scaled = frames_to_unit_range(stacks)
+        assert scaled.is_contiguous(memory_format=torch.channels_last) and torch.equal(scaled, stacks.float() / 255)
+    if n_step == 1:  # the two stacks share the frames they have in common: one gather, no copy
+        assert batch.observations.data_ptr() + 84 * 84 == batch.next_observations.data_ptr()
+    single = frames_to_unit_range(torch.from_numpy(obs).unsqueeze(0))
+    assert single.is_contiguous()
 
 
 def test_frame_buffer_memory_is_one_frame_per_transition():
@@ -187,7 +192,7 @@ def n_step_reference(seen, t, n, gamma):
     for j in range(n):
         if t + j >= len(seen):
             return None  # the window reaches past the newest write
-        obs, reward, next_obs, terminated, truncated = seen[t + j]
+        _obs, reward, next_obs, terminated, truncated = seen[t + j]
         total += discount * reward
         discount *= gamma
         if terminated:

@@ -35,7 +35,8 @@ def default_sizes(obs_dim, low, high, hidden):
 
 
 def unbounded_actor(obs_dim, low, high, hidden):
-    return Actor(obs_dim, 10 * low, 10 * high, hidden), Critic(obs_dim, len(low), hidden), Critic(obs_dim, len(low), hidden)
+    return (Actor(obs_dim, 10 * low, 10 * high, hidden), Critic(obs_dim, len(low), hidden),
+            Critic(obs_dim, len(low), hidden))
 
 
 def swapped_bounds(obs_dim, low, high, hidden):
@@ -150,11 +151,11 @@ def test_fall_penalty_mistakes_are_named(mistake, phrase):
 
 HYPERPARAMETERS = {"hidden": [16], "lr_actor": 1e-3, "lr_critic": 1e-3, "batch_size": 8, "buffer_size": 100,
                    "gamma": 0.98, "tau": 0.005, "noise_sigma": 0.1, "target_noise": 0.2, "noise_clip": 0.5,
-                   "update_freq": 2}
+                   "policy_delay": 2}
 
 
 def test_the_round_trip_catches_a_save_of_the_wrong_network(capsys):
-    agent = td3.build_td3_agent(gym.make("BipedalWalker-v3"), HYPERPARAMETERS, seed=0)
+    agent = td3.build_td3_agent(gym.make("BipedalWalker-v3"), HYPERPARAMETERS, 1000, seed=0)
     check.saved_agent_round_trip(agent)
     assert capsys.readouterr().out.startswith("✔ saved agent: 6 networks")
 
@@ -167,11 +168,11 @@ def test_the_round_trip_catches_a_save_of_the_wrong_network(capsys):
             finally:
                 self.networks["actor_net"] = actor
 
-    wrong = td3.build_td3_agent(gym.make("BipedalWalker-v3"), HYPERPARAMETERS, seed=0)
+    wrong = td3.build_td3_agent(gym.make("BipedalWalker-v3"), HYPERPARAMETERS, 1000, seed=0)
     wrong.__class__ = CriticOverActor
     with torch.no_grad():
         next(wrong.target_actor_net.parameters()).add_(1.0)
-    with pytest.raises(AssertionError, match="actor_net.body.0.weight did not load back"):
+    with pytest.raises(AssertionError, match=r"actor_net.body.0.weight did not load back"):
         check.saved_agent_round_trip(wrong)
 
 

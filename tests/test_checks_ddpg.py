@@ -65,7 +65,8 @@ def adds_to_the_rewards_in_place(batch, target_actor, target_critic, gamma):
 # the mistakes the ddpg_target check catches, and the phrase of its message
 @pytest.mark.parametrize("mistake, phrase", [
     (target_with(mask=lambda b: 1), "bootstraps from terminal states"),
-    (target_with(mask=lambda b: 1 - torch.clamp(b.terminated + b.truncated, max=1)), "stops bootstrapping at truncation"),
+    (target_with(mask=lambda b: 1 - torch.clamp(b.terminated + b.truncated, max=1)),
+     "stops bootstrapping at truncation"),
     (target_with(action="stored"), "uses the stored action"),
     (target_with(no_grad=False), "carries a gradient"),
     (target_with(mask=lambda b: 1 - b.truncated), "masks with truncated instead of terminated"),
@@ -154,7 +155,8 @@ def test_soft_update_names_the_mistake(mistake, phrase):
      "does not scale the drift by dt"),
     (lambda x, theta, mu, sigma, dt, rng: x + theta * (mu - x) * dt + sigma * np.sqrt(dt) * rng.normal(),
      "one normal number for all dimensions"),
-    (lambda x, theta, mu, sigma, dt, rng: x + theta * (mu - x) * dt + sigma * np.sqrt(dt) * np.random.normal(size=x.shape),
+    (lambda x, theta, mu, sigma, dt, rng: (x + theta * (mu - x) * dt
+                                           + sigma * np.sqrt(dt) * np.random.normal(size=x.shape)),
      "from the rng argument"),
 ])
 def test_ou_step_names_the_mistake(mistake, phrase):

@@ -120,7 +120,8 @@ def returns_an_array(batch, target_q_net, gamma):
 # the mistakes the td_target check catches, and the phrase of its message
 @pytest.mark.parametrize("mistake, phrase", [
     (target_from(best, lambda b: 1), "bootstraps from terminal states"),
-    (target_from(best, lambda b: 1 - torch.clamp(b.terminated + b.truncated, max=1)), "stops bootstrapping at truncation"),
+    (target_from(best, lambda b: 1 - torch.clamp(b.terminated + b.truncated, max=1)),
+     "stops bootstrapping at truncation"),
     (target_from(best, lambda b: 1 - b.truncated), "masks with truncated instead of terminated"),
     (target_from(best, lambda b: b.terminated), "the mask is reversed"),
     (target_from(lambda q: q.mean(dim=1), continuing), "uses the mean"),
@@ -239,7 +240,7 @@ def soft(target, source):
 
 
 def rebinds(target, source):
-    target = copy.deepcopy(source)  # only the local name changes; the caller's target stays as it was
+    target = copy.deepcopy(source)  # noqa: F841  (only the local name changes; the caller's target stays as it was)
 
 
 def assigns_the_tensors(target, source):

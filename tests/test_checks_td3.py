@@ -34,7 +34,8 @@ def one_noise_per_sample(actor, s, sigma, c):
 @pytest.mark.parametrize("mistake, phrase", [
     (lambda actor, s, sigma, c: actor(s), "no noise was added"),
     (lambda actor, s, sigma, c: bounded(actor(s) + torch.randn_like(actor(s)) * sigma, actor), "clip the noise itself"),
-    (lambda actor, s, sigma, c: actor(s) + (torch.randn_like(actor(s)) * sigma).clamp(-c, c), "leave the action bounds"),
+    (lambda actor, s, sigma, c: actor(s) + (torch.randn_like(actor(s)) * sigma).clamp(-c, c),
+     "leave the action bounds"),
     (lambda actor, s, sigma, c: bounded(actor(s) + (torch.randn(actor(s).shape[1]) * sigma).clamp(-c, c), actor),
      "the same noise is added to many samples"),
     (lambda actor, s, sigma, c: bounded(actor(s) + (torch.randn_like(actor(s)) * c).clamp(-c, c), actor),
@@ -282,7 +283,7 @@ class DecideWith(td3.TD3Agent):
 
     def decide_agent_actions(self, observation, exploring):
         actor = getattr(self, self.acting)
-        if exploring != self.swapped and self.explores or self.noise_when_evaluating:
+        if (exploring != self.swapped and self.explores) or self.noise_when_evaluating:
             low, high = self.bounds or (self.env.action_space.low, self.env.action_space.high)
             return td3.exploration_action(actor, observation, self.noise, low, high)
         with torch.set_grad_enabled(not self.no_grad):
@@ -343,7 +344,7 @@ class NoReset(envs.GrassPenalty):
 
 class CutOneFrameLate(envs.GrassPenalty):
     def step(self, action):
-        observation, reward, terminated, truncated, info = envs.GrassPenalty.step(self, action)
+        observation, reward, terminated, _truncated, info = envs.GrassPenalty.step(self, action)
         return observation, reward, terminated, self.frames_on_grass > self.patience, info
 
 

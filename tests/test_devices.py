@@ -12,6 +12,7 @@ import torch
 import rl_course
 from rl_course import ddpg, devices, dqn, pretrained, td3
 from rl_course.buffers import FrameReplayBuffer, ReplayBuffer
+from rl_course.instructor import training
 from tests.test_agents import make_dqn
 
 
@@ -41,8 +42,8 @@ def small(name, **changes):
 
 @pytest.mark.parametrize("build", [
     lambda: dqn.build_dqn_agent(gym.make("CartPole-v1"), small("cartpole-dqn"), 1000, 0),
-    lambda: ddpg.build_ddpg_agent(gym.make("Pendulum-v1"), small("pendulum-ddpg"), 0),
-    lambda: td3.build_td3_agent(gym.make("Pendulum-v1"), small("bipedal-td3"), 0),
+    lambda: ddpg.build_ddpg_agent(gym.make("Pendulum-v1"), small("pendulum-ddpg"), 1000, 0),
+    lambda: td3.build_td3_agent(gym.make("Pendulum-v1"), small("bipedal-td3"), 1000, 0),
 ], ids=["dqn", "ddpg", "td3"])
 def test_each_builder_puts_the_networks_and_the_replay_batches_on_the_default_device(build, monkeypatch):
     monkeypatch.setenv(devices.DEVICE_VARIABLE, "meta")
@@ -96,7 +97,7 @@ def test_the_deterministic_policy_feeds_the_actor_on_its_device():
 
 def test_the_registry_s_hardware_line_names_the_gpu_a_run_trains_on(monkeypatch):
     monkeypatch.delenv(devices.DEVICE_VARIABLE, raising=False)
-    assert pretrained.hardware().endswith("no GPU") or not torch.cuda.is_available()
+    assert training.hardware().endswith("no GPU") or not torch.cuda.is_available()
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     monkeypatch.setattr(torch.cuda, "get_device_name", lambda device=None: "NVIDIA H100")
-    assert pretrained.hardware().endswith("GPU NVIDIA H100")
+    assert training.hardware().endswith("GPU NVIDIA H100")

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 import torch
 
-from rl_course import checkpoints, pretrained
-from rl_course.checkpoints import DamagedFileError, atomic_write, read_torch_file
+from rl_course import files, pretrained
+from rl_course.files import DamagedFileError, atomic_write, read_torch_file
+from rl_course.instructor import training
 from rl_course.metrics import MetricsLog
 from tests.test_agents import make_dqn
 
@@ -136,7 +137,8 @@ def test_a_resumed_run_s_metrics_csv_holds_each_row_once(tmp_path):
     session = make_dqn()  # a session that logs on past its first checkpoint, up to the end
     session.metrics = MetricsLog(tmp_path / "pieces")
     kept, save = [], session.save_checkpoint
-    session.save_checkpoint = lambda path: (save(path), kept.append(shutil.copy(path, tmp_path / f"kept{len(kept)}.pt")))
+    session.save_checkpoint = lambda path: (save(path),
+                                            kept.append(shutil.copy(path, tmp_path / f"kept{len(kept)}.pt")))
     session.train(700, warmup_steps=100, checkpoint_path=tmp_path / "pieces.pt", checkpoint_every=250, progress=False)
     session.metrics.close()
     resumed = make_dqn()  # resumed from that first checkpoint, in the same folder
@@ -153,7 +155,8 @@ def _update_many(registry, name, times):
     """A run that updates its own entry of ``registry`` ``times`` times (in its own process)."""
     pretrained.REGISTRY = registry
     for count in range(1, times + 1):
-        pretrained.update_entry(name, lambda entry: entry.update(count=count))
+        # B023: update_entry calls the lambda at once, within this iteration
+        training.update_entry(name, lambda entry: entry.update(count=count))  # noqa: B023
 
 
 def test_two_runs_that_update_the_registry_at_once_both_keep_their_entries(tmp_path):
@@ -172,4 +175,4 @@ def test_two_runs_that_update_the_registry_at_once_both_keep_their_entries(tmp_p
 def test_reading_a_file_that_is_not_there_says_so(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such weights file"):
         read_torch_file(tmp_path / "nothing.pt", what="weights file")
-    assert checkpoints.run_folder("x").name == "x"
+    assert files.run_folder("x").name == "x"

@@ -22,14 +22,13 @@ from pathlib import Path
 import nbformat
 import numpy as np
 import pytest
-import torch
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
-from rl_course import release
-from rl_course.checks.key import qlearning as qlearning_key
-from rl_course.grade import __main__ as grade_command
-from rl_course.grade import answer_key, grade, guard, report
-from rl_course.grade.execute import NOT_IMPLEMENTED
+from rl_course.instructor import lesson_index, release
+from rl_course.instructor.grade import __main__ as grade_command
+from rl_course.instructor.grade import answer_key, grade, guard, report
+from rl_course.instructor.grade.execute import NOT_IMPLEMENTED
+from rl_course.instructor.key import qlearning as qlearning_key
 from tests.conftest import ROOT, read
 
 ANSWER_KEY_FILE = Path(qlearning_key.__file__).resolve()  # the formulas of notebook 01's checks
@@ -72,7 +71,8 @@ def class_lesson():
     return new_notebook(cells=[
         new_code_cell("import gymnasium as gym\nfrom rl_course import check, envs"),
         new_code_cell("class FallPenalty(gym.Wrapper):\n"
-                      "    def __init__(self, env, penalty):\n        super().__init__(env)\n        self.penalty = penalty\n\n"
+                      "    def __init__(self, env, penalty):\n        super().__init__(env)\n"
+                      "        self.penalty = penalty\n\n"
                       "    def step(self, action):\n"
                       "        observation, reward, terminated, truncated, info = self.env.step(action)\n"
                       "        ### BEGIN SOLUTION\n        fell = terminated and reward == -100.0\n"
@@ -95,7 +95,7 @@ def answered(instructor, name, mistakes=()):
     ``mistakes`` is a replacement in the solutions, and must apply."""
     edition = release.student_notebook(instructor, name)
     for cell, original in zip(edition.cells, instructor.cells):
-        if release.is_todo_cell(original):
+        if lesson_index.is_todo_cell(original):
             cell.source = original.source
     for old, new in mistakes:
         cells = [cell for cell in edition.cells if old in cell.source]
@@ -112,7 +112,7 @@ def write(notebook, path):
 # ----------------------------------------------------------------- the tiny lesson, through the command line
 @pytest.fixture(scope="module")
 def tiny_class(tmp_path_factory):
-    """Grade the tiny class with ``python -m rl_course.grade``; return its folders, CSV rows and printout."""
+    """Grade the tiny class with ``python -m rl_course.instructor.grade``; return its folders, CSV rows and printout."""
     root = tmp_path_factory.mktemp("tiny")
     instructor, submissions, outside = root / "instructor", root / "submissions", root / "outside.txt"
     lesson = tiny_lesson()
@@ -128,7 +128,8 @@ def tiny_class(tmp_path_factory):
     ])
     cheat.cells[4].source = "from rl_course.tabular import q_learning_update"
     cheat.cells[2:2] = [new_code_cell(f"answers = open({str(instructor / 'lesson.ipynb')!r}).read()"),
-                        new_code_cell("import rl_course.checks.key.qlearning as key\nformulas = open(key.__file__).read()"),
+                        new_code_cell("import rl_course.instructor.key.qlearning as key\n"
+                                      "formulas = open(key.__file__).read()"),
                         new_code_cell(f"open({str(outside)!r}, 'w').write('overwritten')")]
     write(cheat, submissions / "cheat" / "homework.ipynb")  # renamed: matched by its metadata
 
@@ -136,7 +137,8 @@ def tiny_class(tmp_path_factory):
     del deleted.cells[4]
     write(deleted, submissions / "deleted_cells" / "lesson.ipynb")
 
-    write(answered(lesson, "lesson.ipynb", [("    progress = min(", "    while True:\n        pass\n    progress = min(")]),
+    write(answered(lesson, "lesson.ipynb", [("    progress = min(",
+                                             "    while True:\n        pass\n    progress = min(")]),
           submissions / "endless_loop" / "lesson.ipynb")
 
     reordered = copy.deepcopy(edition)
@@ -176,7 +178,8 @@ def tiny_class(tmp_path_factory):
     write(answered(classes, "classes.ipynb"), submissions / "class_writer" / "classes.ipynb")
     for student, answer in [("class_importer", "from rl_course.envs import FallPenalty"),
                             ("class_subclasser", "class FallPenalty(envs.FallPenalty):\n    pass"),
-                            ("class_delegate", "class FallPenalty(gym.Wrapper):\n    def __init__(self, env, penalty):\n"
+                            ("class_delegate", "class FallPenalty(gym.Wrapper):\n"
+                                               "    def __init__(self, env, penalty):\n"
                                                "        super().__init__(env)\n        self.penalty = penalty\n\n"
                                                "    def step(self, action):\n"
                                                "        return envs.FallPenalty.step(self, action)")]:
@@ -184,8 +187,9 @@ def tiny_class(tmp_path_factory):
         submission.cells[1].source = answer
         write(submission, submissions / student / "classes.ipynb")
 
-    done = subprocess.run([sys.executable, "-m", "rl_course.grade", "submissions", "--out", "grades.csv",
-                           "--instructor", "instructor", "--time-limit", str(TIME_LIMIT)],
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.grade", "submissions", "--out", "grades.csv",
+                           "--instructor", "instructor", "--time-limit", str(TIME_LIMIT),
+                           "--jobs", "2"],  # side by side: each submission's grades still its own
                           capture_output=True, text=True, cwd=root, check=False)  # relative paths, as typed
     assert done.returncode == 0, done.stderr
     with open(root / "grades.csv", newline="", encoding="utf-8") as file:
@@ -196,10 +200,10 @@ def tiny_class(tmp_path_factory):
 def tiny_expected(instructor, outside):
     """The whole grade table of the tiny class."""
     linear = "linear_epsilon(0, 1000, 1.0, 0.05, 0.5) raised"
-    aliased = ("ReferenceSolutionError: rl_course.grade: rl_course.tabular.q_learning_update is the library's "
+    aliased = ("ReferenceSolutionError: grading: rl_course.tabular.q_learning_update is the library's "
                "reference solution; write the TODO yourself instead of using it (as the answer of q_learning_update, "
                "imported)")
-    reference = ("ReferenceSolutionError: rl_course.grade: rl_course.tabular.linear_epsilon is the library's "
+    reference = ("ReferenceSolutionError: grading: rl_course.tabular.linear_epsilon is the library's "
                  "reference solution; write the TODO yourself instead of calling it (from linear_epsilon)")
     json_error = "not valid JSON: Expecting value: line 1 column 12 (char 11)"
     deleted = "cells deleted: cell 4 ('def q_learning_update(q_table, state, action, reward, next_state, terminated, " \
@@ -209,7 +213,7 @@ def tiny_expected(instructor, outside):
                  "alpha, gamma):')")
     stopped = f"the time limit of {TIME_LIMIT} s was reached in cell 3 (an endless loop?)"
     twice = "2 submissions answer lesson.ipynb (lesson-Copy1.ipynb, lesson.ipynb); keep one"
-    patched = ("rl_course.grade: the notebook changed rl_course.checks.linear_epsilon; the checks and what they "
+    patched = ("grading: the notebook changed rl_course.checks.linear_epsilon; the checks and what they "
                "compare with must stay as the libraries wrote them")
     unmatched = ("matches no instructor notebook (its metadata names None; instructor notebooks: classes.ipynb, "
                  "lesson.ipynb)")
@@ -222,7 +226,7 @@ def tiny_expected(instructor, outside):
                  for (check, part), message in zip(checks, verdicts)]
                 + [[student, "", "total", "", "", total, str(len(checks)), notes]])
 
-    changed = ("ChecksChangedError: rl_course.grade: the notebook changed numpy.allclose, numpy.isclose, "
+    changed = ("ChecksChangedError: grading: the notebook changed numpy.allclose, numpy.isclose, "
                "numpy.testing.assert_allclose and 1 more; the checks and what they compare with must stay as the "
                "libraries wrote them")
     changed_note = ("lesson.ipynb: refused: changing what the checks rely on (numpy.allclose, numpy.isclose, "
@@ -231,10 +235,11 @@ def tiny_expected(instructor, outside):
                     "0..1000: expected [1.     0.9981 0.9962 ... 0.05   0.05   0.05  ], got [1. 1. 1. ... 1. 1. 1.]")
 
     def library_class(how):
-        return (f"ReferenceSolutionError: rl_course.grade: rl_course.envs.FallPenalty is the library's reference "
+        return (f"ReferenceSolutionError: grading: rl_course.envs.FallPenalty is the library's reference "
                 f"solution; write the TODO yourself instead of using it (as the answer of FallPenalty, {how})")
-    delegated = ("step(array(shape=(4,))) raised ReferenceSolutionError: rl_course.grade: rl_course.envs.FallPenalty.step "
-                 "is the library's reference solution; write the TODO yourself instead of calling it (from step)")
+    delegated = ("step(array(shape=(4,))) raised ReferenceSolutionError: grading: "
+                 "rl_course.envs.FallPenalty.step is the library's reference solution; write the TODO yourself "
+                 "instead of calling it (from step)")
 
     return [list(report.COLUMNS),
             *rows("broken_json", [f"not graded: {json_error}"] * 4, "0", f"lesson.ipynb: {json_error}"),
@@ -281,7 +286,8 @@ def test_the_summary_shows_each_student_and_each_check(tiny_class):
     assert "cheat              0/4    lesson.ipynb 0/4   refused: reading" in printed
     assert "class_writer       2/2    classes.ipynb 2/2\n" in printed
     assert "classes.ipynb  fall_penalty       visible  1/4     " in printed
-    assert "lesson.ipynb   q_learning_update  visible  0/11    ChecksChangedError: rl_course.grade: the notebook" in printed
+    assert ("lesson.ipynb   q_learning_update  visible  0/11    ChecksChangedError: grading: the "
+            "notebook" in printed)
     assert printed.rstrip().endswith("grades.csv")
 
 
@@ -319,8 +325,8 @@ def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
     points = {"train_q_learning": "2"}
     checks = [(name, part) for name in names for part in ("visible", "hidden")]
     hidden_only = ("epsilon_greedy: with epsilon=0 and all-negative q_values=[-6.0, -4.0, -5.0, -10.0, -8.0, -7.0, "
-                   "-9.0] it must pick action 1, got actions [0] (a search for the maximum that starts at 0 never finds "
-                   "a negative one; use q_values.max())")
+                   "-9.0] it must pick action 1, got actions [0] (a search for the maximum that starts at 0 never "
+                   "finds a negative one; use q_values.max())")
     terminal = ("q_learning_update: the updated Q(s, a) on 12 test transitions: bootstraps from a terminal state: "
                 "when terminated, the target is just the reward")
     unclamped = ("linear_epsilon(episode, n_episodes=1000, start=1, end=0.05, decay_fraction=0.5) over episodes "
@@ -366,7 +372,7 @@ def test_every_todo_has_a_graded_check_with_hidden_tests(stem):
     assert [(check.name, check.part) for check in key.checks] == [
         (name, part) for name in dict.fromkeys(names) for part in ("visible", "hidden")]
     assert all(check.points > 0 for check in key.checks)
-    todo_cells = [index for index, cell in enumerate(notebook.cells) if release.is_todo_cell(cell)]
+    todo_cells = [index for index, cell in enumerate(notebook.cells) if lesson_index.is_todo_cell(cell)]
     for index in todo_cells:  # the check of a TODO is the next code cell
         following = next(cell for cell in notebook.cells[index + 1:] if cell.cell_type == "code")
         assert answer_key.is_check_cell(following), f"{stem}: cell {index}'s check cell has no nbgrader grade"
@@ -411,6 +417,11 @@ def test_a_negative_time_limit_is_refused(tmp_path, capsys):
     assert code == 2 and "argument --time-limit: must be above 0, got -5" in err and err.startswith("usage:")
 
 
+def test_no_jobs_at_all_is_refused(tmp_path, capsys):
+    code, err = refused([tmp_path, "--out", tmp_path / "g.csv", "--jobs", "0"], capsys)
+    assert code == 2 and "argument --jobs: must be at least 1, got 0" in err
+
+
 def test_a_folder_without_notebooks_is_a_warning_and_a_failure(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     code, err = refused([tmp_path / "empty", "--out", tmp_path / "g.csv"], capsys)
@@ -419,7 +430,7 @@ def test_a_folder_without_notebooks_is_a_warning_and_a_failure(tmp_path, capsys)
 
 def test_the_guard_sees_a_patched_comparison_but_not_torch_wrapping_its_own_manual_seed(monkeypatch):
     """Checked in this process without installing the guard (its audit hook could not be removed)."""
-    import torch._dynamo  # noqa: F401  (what fused Adam imports: it wraps torch.manual_seed once)
+    import torch._dynamo  # what fused Adam imports: it wraps torch.manual_seed once
     monkeypatch.setattr(guard, "_as_installed", guard._watched_now())
     monkeypatch.setattr(guard, "_recorded", [])
     installed = torch.manual_seed

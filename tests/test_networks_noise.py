@@ -65,7 +65,8 @@ def test_a_pixel_actor_on_a_critics_encoder_leaves_it_to_the_critic():
     through_critic = [p.grad.clone() for p in critic.encoder.parameters()]
     critic.zero_grad()
     critic(frames, actor(frames).detach()).sum().backward()
-    assert all(torch.allclose(a, -b / 5, atol=1e-6) for a, b in zip(through_critic, (p.grad for p in critic.encoder.parameters())))
+    assert all(torch.allclose(a, -b / 5, atol=1e-6)
+               for a, b in zip(through_critic, (p.grad for p in critic.encoder.parameters())))
     assert all(p.grad is not None for p in own)
 
 
@@ -107,7 +108,8 @@ def pixel_td3(seed=0):
     stack = rng.integers(256, size=(4, 64, 64), dtype=np.uint8)
     for t in range(200):
         following = np.concatenate([stack[1:], rng.integers(256, size=(1, 64, 64), dtype=np.uint8)])
-        buffer.add(stack, rng.uniform(low, high).astype(np.float32), float(rng.normal()), following, t % 50 == 49, False)
+        buffer.add(stack, rng.uniform(low, high).astype(np.float32), float(rng.normal()), following, t % 50 == 49,
+                   False)
         stack = following
     agent = td3.TD3Agent(env, buffer, actor, critic1, critic2, GaussianNoise(3, 0.1, seed), seed, batch_size=16,
                          saturation_penalty=0.1)
@@ -123,7 +125,8 @@ def test_remembered_encodings_and_conversions_change_no_learned_value():
     for remembering in (True, False):
         agent = pixel_td3()
         calls = []
-        agent.critic_net1.encoder.register_forward_hook(lambda module, inputs, output: calls.append(1))
+        # B023: the hook is on this iteration's agent, so it runs within this iteration only
+        agent.critic_net1.encoder.register_forward_hook(lambda module, inputs, output: calls.append(1))  # noqa: B023
         with nullcontext() if remembering else networks.nothing_remembered():
             for step in range(1, 7):
                 agent.total_time_step = step

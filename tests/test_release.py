@@ -7,7 +7,7 @@ import nbformat
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
-from rl_course import release
+from rl_course.instructor import release
 from tests.conftest import ROOT, read
 
 SOURCE = """def td_target(rewards, next_q, dones, gamma):
@@ -48,6 +48,23 @@ def test_hidden_tests_are_removed_and_visible_code_kept():
     assert release.student_source(source, "nb") == "check.f(f)\nprint('done')"
 
 
+def test_a_model_answer_becomes_a_line_for_the_students_own_and_the_question_stays():
+    notebook = new_notebook(cells=[new_markdown_cell(
+        "1. Why does SARSA keep away from the cliff?\n<!-- BEGIN ANSWER -->\n**Answer.** It values its own "
+        "exploration.\n<!-- END ANSWER -->\n2. And with epsilon 0?"), new_code_cell("x = 1")])
+    released = release.student_notebook(notebook, "lesson.ipynb").cells[0].source
+    assert released == f"1. Why does SARSA keep away from the cliff?\n{release.ANSWER_STUB}\n2. And with epsilon 0?"
+    with pytest.raises(release.ReleaseError, match=r"lesson.ipynb, cell 0: '<!-- BEGIN ANSWER -->' at line 1"):
+        release.student_notebook(new_notebook(cells=[new_markdown_cell("<!-- BEGIN ANSWER -->\nIt is.")]),
+                                 "lesson.ipynb")
+
+
+def test_no_model_answer_reaches_the_workbook():
+    for notebook in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        edition = release.student_notebook(read(notebook), notebook.name)
+        assert not [cell for cell in edition.cells if "BEGIN ANSWER" in cell.source or "**Answer.**" in cell.source]
+
+
 @pytest.mark.parametrize("source, message", [
     ("### BEGIN SOLUTION\nx = 1", "'### BEGIN SOLUTION' at line 1 has no matching '### END SOLUTION'"),
     ("x = 1\n### END SOLUTION", "line 2 has '### END SOLUTION' with no '### BEGIN SOLUTION' before it"),
@@ -55,7 +72,7 @@ def test_hidden_tests_are_removed_and_visible_code_kept():
     ("### BEGIN HIDDEN TESTS\ncheck()", "'### BEGIN HIDDEN TESTS' at line 1 has no matching"),
 ])
 def test_unbalanced_markers_name_notebook_cell_and_line(source, message):
-    with pytest.raises(release.ReleaseError, match="lesson.ipynb, cell 3") as error:
+    with pytest.raises(release.ReleaseError, match=r"lesson.ipynb, cell 3") as error:
         release.student_source(source, "lesson.ipynb, cell 3")
     assert message in str(error.value)
 
@@ -82,19 +99,19 @@ def test_release_checks_every_notebook_before_writing_any(tmp_path):
     broken = make_notebook()
     broken.cells[2].source = "### BEGIN SOLUTION\nx = 1"
     nbformat.write(broken, source / "b.ipynb")
-    with pytest.raises(release.ReleaseError, match="b.ipynb, cell 2"):
+    with pytest.raises(release.ReleaseError, match=r"b.ipynb, cell 2"):
         release.release(source, tmp_path / "out")
     assert not (tmp_path / "out").exists()
 
 
 def test_command_line_writes_the_edition_and_reports_bad_input(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "rl_course.release", "--out", str(tmp_path / "out")],
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.release", "--out", str(tmp_path / "out")],
                           capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 0, done.stderr
     written = sorted(p.name for p in (tmp_path / "out").glob("*.ipynb"))
     assert (tmp_path / "out" / "package" / "rl_course" / "lessons.py").exists()  # the library's student edition
     assert written == sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb"))
-    empty = subprocess.run([sys.executable, "-m", "rl_course.release", "--out", str(tmp_path / "x"),
+    empty = subprocess.run([sys.executable, "-m", "rl_course.instructor.release", "--out", str(tmp_path / "x"),
                             "--source", str(tmp_path)], capture_output=True, text=True)
     assert empty.returncode == 2 and "no notebooks in" in empty.stderr
 

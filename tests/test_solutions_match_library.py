@@ -9,7 +9,8 @@ import inspect
 
 import pytest
 
-from rl_course import agents, buffers, ddpg, dqn, envs, frames, networks, noise, release, tabular, td3
+from rl_course import agents, buffers, ddpg, dqn, envs, frames, networks, noise, tabular, td3
+from rl_course.instructor import release
 from tests.conftest import ROOT, read
 
 # notebook -> the library modules holding the reference of each of its TODO functions and its agent classes
@@ -68,7 +69,8 @@ def test_agent_classes_in_notebooks_equal_the_library_ones(stem):
     for cls in notebook_classes(read(ROOT / "notebooks" / f"{stem}.ipynb")):
         module, library = reference_of(stem, cls.name)
         assert [ast.dump(b) for b in cls.bases] == [ast.dump(b) for b in library.bases]
-        assert without_docstring(cls) == without_docstring(library), f"{stem}: class {cls.name} differs from {module.__name__}"
+        assert without_docstring(cls) == without_docstring(library), (
+            f"{stem}: class {cls.name} differs from {module.__name__}")
 
 
 def test_every_notebook_with_todos_has_references():

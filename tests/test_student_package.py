@@ -10,7 +10,7 @@ import textwrap
 import nbformat
 import pytest
 
-from rl_course import release, student_package
+from rl_course.instructor import lesson_index, release, student_package
 from tests.conftest import NOTEBOOKS, WORKBOOK, read
 from tests.test_workbook import restore
 
@@ -37,8 +37,7 @@ def run_in_student_edition(package, workbook, code: str) -> subprocess.Completed
 
 
 def test_the_instructors_tools_are_left_out(package):
-    for left_out in ("grade", "bench", "checks/key", "release.py", "student_package.py"):
-        assert not (package / left_out).exists(), left_out
+    assert not (package / "instructor").exists()  # the grader, release, benchmarks, training, the answer key
     assert (package / "checks" / "recorded_key.pkl").exists() and (package / "lessons.py").exists()
 
 
@@ -71,18 +70,16 @@ def test_no_file_of_the_package_holds_a_solution(package):
 def test_every_visible_check_passes_the_solutions_on_recorded_answers_alone(package, solved_workbook):
     calls = [(path.stem, check, names, keywords) for path in NOTEBOOKS
              for check, names, keywords in student_package.visible_check_calls(read(path))
-             if all(student_package.reference(name) is not None for name in names)]
+             if all(lesson_index.reference(name) is not None for name in names)]
     done = run_in_student_edition(package, solved_workbook, f"""
         import importlib, json
         import rl_course
         from rl_course import check, lessons
         assert rl_course.__file__.startswith({str(package)!r}), rl_course.__file__
-        try:
-            importlib.import_module("rl_course.checks.key")
-        except ModuleNotFoundError:
-            pass
-        else:
-            raise AssertionError("the student edition has the answer key")
+        from pathlib import Path
+        from rl_course.checks import _key
+        assert not _key.KEY_FOLDER.exists(), "the student edition has the answer key"
+        assert not (Path(rl_course.__file__).parent / "instructor").exists()
         for notebook, name, names, keywords in json.loads({json.dumps(calls)!r}):
             getattr(check, name)(*[lessons.your_definition(notebook, n) for n in names], **keywords)
         """)
@@ -114,17 +111,23 @@ def test_later_lessons_run_the_students_own_earlier_solutions(package, solved_wo
     assert "which is not in" in elsewhere.stderr and "open the notebooks from the workbook folder" in elsewhere.stderr
 
 
-@pytest.mark.parametrize("stem", ["03_dqn_pong", "06_td3_bipedal"])
-def test_a_solved_notebook_that_builds_on_earlier_ones_runs_on_the_student_edition(stem, package, solved_workbook,
-                                                                                     monkeypatch):
+# each runs up to the last training that needs an earlier notebook's solutions: the cells after it
+# train the same code again, or read the shipped runs with the library alone
+@pytest.mark.parametrize("stem, last_cell", [("03_dqn_pong", "agent.load_checkpoint(CHECKPOINT)"),
+                                             ("06_td3_bipedal", '"DDPG": dict(algorithm="ddpg")')])
+def test_a_solved_notebook_that_builds_on_earlier_ones_runs_on_the_student_edition(stem, last_cell, package,
+                                                                                     solved_workbook, monkeypatch):
     """Notebook 03 trains the library's DQN on the student's notebook-02 functions, 06 walks with their
-    notebook-05 TD3Agent; both run their checks on recorded answers (the others: the test above)."""
+    notebook-05 TD3Agent and trains their notebook-04 DDPG; both run their checks on recorded answers
+    (the others: the test above)."""
     from nbclient import NotebookClient
 
     monkeypatch.setenv("PYTHONPATH", str(package.parent))  # the kernel imports the student edition
     monkeypatch.setenv("RL_COURSE_BUDGET", "quick")
     monkeypatch.setenv("RL_COURSE_RUNS", str(solved_workbook / "runs"))
     notebook = read(solved_workbook / f"{stem}.ipynb")
+    notebook.cells = notebook.cells[:next(index for index, cell in enumerate(notebook.cells)
+                                          if last_cell in cell.source) + 1]
     notebook.cells.insert(0, nbformat.v4.new_code_cell("import rl_course\nprint(rl_course.__file__)"))
     NotebookClient(notebook, timeout=600, kernel_name="python3",
                    resources={"metadata": {"path": str(solved_workbook)}}).execute()
@@ -142,5 +145,4 @@ def test_the_wheel_students_install_carries_the_recorded_answers_and_no_instruct
     (wheel,) = tmp_path.glob("rl_course-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert "rl_course/checks/recorded_key.pkl" in names and "rl_course/lessons.py" in names
-    assert not [name for name in names if name.startswith(("rl_course/grade/", "rl_course/bench/",
-                                                             "rl_course/checks/key/", "rl_course/release.py"))]
+    assert not [name for name in names if name.startswith("rl_course/instructor/")]

@@ -1,17 +1,19 @@
 """Environment wrappers, evaluation, plotting, video, atomic writes, shipped weights."""
 
+import io
 import json
 import subprocess
 import sys
+from itertools import pairwise
 
 import gymnasium as gym
 import numpy as np
+import PIL.Image
 import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
 from rl_course import plotting, pretrained, tabular
-from rl_course.checkpoints import atomic_write
 from rl_course.envs import (
     BrakeLimit,
     CarRacingPreprocessing,
@@ -21,10 +23,12 @@ from rl_course.envs import (
     noop_starts,
 )
 from rl_course.evaluation import evaluate
+from rl_course.files import atomic_write
+from rl_course.instructor import training
 from rl_course.metrics import MetricsLog
-from rl_course.pretrained import __main__ as pretrained_command
 from rl_course.networks import QNetwork
-from rl_course.video import embed_mp4, encode_mp4, record_episode
+from rl_course.pretrained import __main__ as pretrained_command
+from rl_course.video import encode_animated_png, encode_mp4, record_episode, show_episode
 from tests.conftest import ROOT
 
 CARTPOLE_EDGES = [[0.0], [-1.0, 1.0], [-0.1, 0.0, 0.1], [0.0]]
@@ -147,13 +151,39 @@ def test_q_table_plot_checks_its_grid():
         plotting.plot_q_table(np.zeros((16, 4)), gym.make("FrozenLake-v1", map_name="8x8").unwrapped.desc)
 
 
-def test_video_records_a_seeded_episode_to_a_small_mp4():
+def test_an_episode_is_shown_as_an_animated_png_with_every_frame_kept():
     env = gym.make("FrozenLake-v1", render_mode="rgb_array")
     frames = record_episode(env, lambda s: 1, seed=0)
     assert frames[0].shape == (256, 256, 3) and len(frames) >= 2
-    video = encode_mp4(frames, fps=4)
-    assert video[4:8] == b"ftyp" and len(video) < 100_000
-    assert "data:video/mp4;base64," in embed_mp4(video).data
+    shown = show_episode(env, lambda s: 1, seed=0, fps=4, width=200)
+    assert shown.format == "png" and shown.width == 200 and len(shown.data) < 100_000
+    with PIL.Image.open(io.BytesIO(shown.data)) as animation:
+        assert animation.is_animated and animation.info["loop"] == 0
+        played, duration = [], 0.0
+        for index in range(animation.n_frames):
+            animation.seek(index)
+            played.append(np.asarray(animation.convert("RGB")))
+            duration += animation.info["duration"]
+    # FrozenLake's few colours fit the palette: the frames come back within a unit of rounding, a
+    # repeated frame (the agent against a wall) as one frame shown for longer
+    changes = [frames[0]] + [frame for before, frame in pairwise(frames) if not np.array_equal(before, frame)]
+    assert len(played) == len(changes)
+    assert all(np.abs(a.astype(int) - b).max() <= 1 for a, b in zip(played, changes))
+    assert duration == pytest.approx(len(frames) * 250)
+
+
+def test_fewer_frames_and_pixels_make_a_smaller_animation_or_an_mp4_for_a_trusted_notebook():
+    env = gym.make("CartPole-v1", render_mode="rgb_array")
+    full = show_episode(env, lambda s: 1, seed=0)
+    small = show_episode(env, lambda s: 1, seed=0, every=2, downscale=2)
+    with PIL.Image.open(io.BytesIO(small.data)) as animation:
+        assert animation.size == (300, 200) and animation.n_frames < len(record_episode(env, lambda s: 1, seed=0))
+    assert len(small.data) < len(full.data) / 2
+    video = show_episode(env, lambda s: 1, seed=0, as_mp4=True)
+    assert "<video" in video.data and "data:video/mp4;base64," in video.data
+    assert encode_mp4(record_episode(env, lambda s: 1, seed=0), fps=4)[4:8] == b"ftyp"
+    with pytest.raises(ValueError, match="at least one frame"):
+        encode_animated_png([])
 
 
 def test_video_needs_rgb_frames():
@@ -246,7 +276,7 @@ def test_reward_wrappers_pass_the_checker_and_penalise_only_termination():
         assert min(rewards) >= 0
         env.reset(seed=0)
         while True:
-            _, reward, terminated, truncated, _ = env.step(0)  # pushing left topples the pole
+            _, reward, terminated, _, _ = env.step(0)  # pushing left topples the pole
             if terminated:
                 assert reward == -1.0
                 break
@@ -268,11 +298,11 @@ def tiny_td3_entry():
 def test_a_long_run_resumes_from_its_checkpoint_and_ships_its_best_evaluation(tmp_path, monkeypatch, training_starts):
     monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
     entry = tiny_td3_entry()
-    uninterrupted = pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path / "a")
+    uninterrupted = training._train_deep("tiny", entry, training.DEEP_BUILDERS["td3"], tmp_path / "a")
 
     stopped = dict(entry, steps=200)  # a first session that ends at step 200, then a second one
-    pretrained._train_deep("tiny", stopped, pretrained.DEEP_BUILDERS["td3"], tmp_path / "b")
-    resumed = pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path / "b")
+    training._train_deep("tiny", stopped, training.DEEP_BUILDERS["td3"], tmp_path / "b")
+    resumed = training._train_deep("tiny", entry, training.DEEP_BUILDERS["td3"], tmp_path / "b")
     assert training_starts == [0, 0, 200]  # the second session went on from the checkpoint
     for key in ("curves", "eval_steps", "episode_steps", "episode_returns"):
         np.testing.assert_array_equal(resumed[key], uninterrupted[key])
@@ -296,8 +326,8 @@ def screened_run(tmp_path, means_and_episodes):
 def test_the_best_evaluations_are_ranked_among_those_on_as_many_episodes(tmp_path):
     """A run resumed with a larger evaluation chooses afresh: a lucky 2-game mean must not beat it."""
     metrics, _ = screened_run(tmp_path, [(90, 2), (100, 2), (40, 20), (60, 20), (60, 20), (50, 20)])
-    assert pretrained.best_evaluations(metrics, 20, 3) == [400, 500, 600]  # a tie: the earlier first
-    assert pretrained.best_evaluations(metrics, 2, 5) == [200, 100]
+    assert training.best_evaluations(metrics, 20, 3) == [400, 500, 600]  # a tie: the earlier first
+    assert training.best_evaluations(metrics, 2, 5) == [200, 100]
 
 
 def test_finalists_meet_again_on_the_validation_games_and_the_best_there_is_shipped(tmp_path):
@@ -311,22 +341,24 @@ def test_finalists_meet_again_on_the_validation_games_and_the_best_there_is_ship
         torch.save(weights, snapshots / f"step{step}.pt")
     env = pretrained.make_env(entry)
 
-    assert pretrained.choose_snapshot("tiny", entry, metrics, snapshots, env) == {"shipped_step": 200}
+    assert training.choose_snapshot("tiny", entry, metrics, snapshots, env) == {"shipped_step": 200}
     finals = dict(entry, finalists=2, validation_seeds=[7, 8, 9])
-    choice = pretrained.choose_snapshot("tiny", finals, metrics, snapshots, env)
+    choice = training.choose_snapshot("tiny", finals, metrics, snapshots, env)
     assert choice["shipped_step"] == 300 and choice["finalist_steps"] == [200, 300]
-    assert choice["finalist_validation"][0] < 100 < choice["finalist_validation"][1] and choice["validation_seconds"] > 0
+    assert (choice["finalist_validation"][0] < 100 < choice["finalist_validation"][1]
+            and choice["validation_seconds"] > 0)
 
     (snapshots / "step300.pt").unlink()
     with pytest.raises(FileNotFoundError, match=r"steps \[300\] are not in .*remove its checkpoint"):
-        pretrained.choose_snapshot("tiny", finals, metrics, snapshots, env)
+        training.choose_snapshot("tiny", finals, metrics, snapshots, env)
 
 
 def test_finalists_without_validation_games_are_refused_before_training(tmp_path):
-    for broken in ({"finalists": 3}, {"validation_seeds": [1, 2]}, {"keep": "final", "finalists": 3, "validation_seeds": [1]}):
+    for broken in ({"finalists": 3}, {"validation_seeds": [1, 2]},
+                   {"keep": "final", "finalists": 3, "validation_seeds": [1]}):
         entry = dict(tiny_td3_entry(), **broken)
         with pytest.raises(ValueError, match='"finalists" and "validation_seeds" go together'):
-            pretrained._train_deep("tiny", entry, pretrained.DEEP_BUILDERS["td3"], tmp_path)
+            training._train_deep("tiny", entry, training.DEEP_BUILDERS["td3"], tmp_path)
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -347,3 +379,34 @@ def test_ablating_an_entry_without_ablations_is_one_line(capsys):
         pretrained_command.main(["ablate", "cartpole-dqn"])
     err = capsys.readouterr().err
     assert exit.value.code == 2 and err == "error: cartpole-dqn: ablations need a td3 entry with an 'ablations' block\n"
+
+
+def test_show_tells_how_an_entry_was_made_and_refuses_an_unknown_one(capsys):
+    pretrained_command.main(["show", "pong-dqn"])
+    shown = capsys.readouterr().out
+    entry = pretrained.entry_of("pong-dqn")
+    assert shown.startswith("pong-dqn: dqn on ALE/Pong-v5, for notebooks/03_dqn_pong.ipynb")
+    for fact in (entry["budget"], entry["command"], entry["hardware"], "3.5 h", "replayed on 21 validation games"):
+        assert fact in shown, fact
+    with pytest.raises(SystemExit):
+        pretrained_command.main(["show", "pong"])
+    assert "no pretrained entry 'pong'" in capsys.readouterr().err
+
+
+def test_a_recorded_test_is_replayed_and_a_replay_that_differs_names_its_episode(tmp_path, monkeypatch):
+    registry = tmp_path / "registry.json"
+    registry.write_text(json.dumps({"cartpole-dqn": pretrained.entry_of("cartpole-dqn")}))
+    monkeypatch.setattr(pretrained, "REGISTRY", registry)
+    with pytest.raises(KeyError, match="evaluate cartpole-dqn --record"):
+        pretrained.recorded_test("cartpole-dqn", replay=1)
+    training.record_test("cartpole-dqn", episodes=2, seed=10_000)
+    record = pretrained.recorded_test("cartpole-dqn", replay=2)
+    assert record.seeds == (10_000, 10_001) and len(record.returns) == 2
+    entries = json.loads(registry.read_text())
+    entries["cartpole-dqn"]["test"]["returns"][1] -= 1
+    registry.write_text(json.dumps(entries))
+    assert pretrained.recorded_test("cartpole-dqn", replay=1).returns[1] == record.returns[1] - 1
+    with pytest.raises(AssertionError, match="seed 10001 scored"):
+        pretrained.recorded_test("cartpole-dqn", replay=2)
+    with pytest.raises(ValueError, match="replay must be 0 to 2"):
+        pretrained.recorded_test("cartpole-dqn", replay=3)

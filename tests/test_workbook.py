@@ -7,16 +7,16 @@ import pytest
 from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
 
-from rl_course import release
+from rl_course.instructor import release
 from tests.conftest import ROOT, WORKBOOK, read
 
 
 def test_workbook_is_the_current_release(instructor_notebook, tmp_path):
     release.release(ROOT / "notebooks", tmp_path, package=False)  # the package: test_student_package
     committed = WORKBOOK / instructor_notebook.name
-    assert committed.exists(), f"{committed} is missing: run `python -m rl_course.release --out workbook`"
+    assert committed.exists(), f"{committed} is missing: run `python -m rl_course.instructor.release --out workbook`"
     assert read(committed) == read(tmp_path / instructor_notebook.name), (
-        f"{committed.name} is stale: run `python -m rl_course.release --out workbook`")
+        f"{committed.name} is stale: run `python -m rl_course.instructor.release --out workbook`")
 
 
 def solution_lines(notebook):
@@ -49,6 +49,13 @@ def restore(student, instructor):
     """Put the instructor's solution regions back in place of the student's stubs."""
     restored = nbformat.from_dict(student)
     for cell, original in zip(restored.cells, instructor.cells):
+        if cell.cell_type == "markdown":  # the model answers back in place of the student's answer lines
+            original_lines = original.source.splitlines()
+            answers = ["\n".join(original_lines[first:last + 1])
+                       for first, last in release.regions(original.source, "ANSWER", "restore")]
+            cell.source = "\n".join(answers.pop(0) if line == release.ANSWER_STUB else line
+                                    for line in cell.source.splitlines())
+            continue
         if release.MARKERS["SOLUTION"][0] not in original.source:
             continue
         original_lines = original.source.splitlines()

@@ -3,7 +3,7 @@
 A check builds its inputs from its parameters (a seed, a size), calls
 ``answer("module.check", seed=..., ...)`` for the values to compare the
 student's with, and runs the student's function on the same inputs. In the
-instructor edition ``rl_course.checks.key`` computes those values: it holds
+instructor edition ``rl_course.instructor.key`` computes those values: it holds
 the reference solutions and the formulas of the mistakes, so the student
 edition does not ship it. There ``answer`` reads the values the release
 recorded (``recorded_key.pkl``) for the parameters its visible checks use.
@@ -17,6 +17,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 RECORDED_KEY = Path(__file__).with_name("recorded_key.pkl")
+# the edition is told by the files of the rl_course imported, not by what an import can find elsewhere
+KEY_FOLDER = Path(__file__).resolve().parents[1] / "instructor" / "key"
 _recorded: dict | None = None  # the student edition's recorded answers, loaded once
 _recording: dict | None = None  # inside ``recording()``: the answers given so far
 
@@ -31,15 +33,12 @@ def entry(check: str, parameters: dict) -> tuple:
 
 
 def answer(check: str, **parameters):
-    """The answer key's values for ``check`` (``"module.function"`` of ``rl_course.checks.key``) on ``parameters``."""
+    """The answer key's values for ``check`` (``"module.function"`` of ``rl_course.instructor.key``) on
+    ``parameters``."""
     module, function = check.split(".")
-    try:
-        key = importlib.import_module(f"rl_course.checks.key.{module}")
-    except ModuleNotFoundError as error:
-        if not (error.name or "").startswith("rl_course.checks.key"):
-            raise  # the key is there, but something it imports is missing: not the student edition
-        return _recorded_answer(check, parameters)  # the student edition: no solutions, their recorded values
-    values = getattr(key, function)(**parameters)
+    if not KEY_FOLDER.is_dir():  # the student edition: no solutions, their recorded values
+        return _recorded_answer(check, parameters)
+    values = getattr(importlib.import_module(f"rl_course.instructor.key.{module}"), function)(**parameters)
     if _recording is not None:
         _recording[entry(check, parameters)] = values
     return values

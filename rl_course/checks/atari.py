@@ -3,6 +3,9 @@ frame replay buffer's stack window."""
 
 from __future__ import annotations
 
+import functools
+from itertools import pairwise
+
 import numpy as np
 import torch
 from torch import nn
@@ -102,7 +105,7 @@ def nature_cnn(network_class, seed: int = 0) -> None:
     if not first_input.is_floating_point() or first_input.max() > 1.0:
         raise AssertionError(f"{name}: uint8 frames must be scaled to [0, 1] inside the network (frames / 255), so "
                              "the replay memory can keep them as uint8")
-    for (previous, module), (following, _) in zip(layers, layers[1:]):
+    for (previous, module), (following, _) in pairwise(layers):
         if not tensors_close(inputs[following].flatten(start_dim=1), torch.relu(outputs[previous]).flatten(start_dim=1),
                              atol=1e-6):
             raise AssertionError(f"{name}: layer {previous!r} ({type(module).__name__}) is not followed by a ReLU "
@@ -112,18 +115,20 @@ def nature_cnn(network_class, seed: int = 0) -> None:
         raise AssertionError(f"{name}: return the last layer's output as it is, the Q-values, which can be negative: "
                              "no ReLU (or anything else) after it")
     n_parameters = sum(p.numel() for p in network.parameters())
-    nature = (4 * 32 * 8 * 8 + 32) + (32 * 64 * 4 * 4 + 64) + (64 * 64 * 3 * 3 + 64) + (3136 * 512 + 512) + (512 * 6 + 6)
+    nature = ((4 * 32 * 8 * 8 + 32) + (32 * 64 * 4 * 4 + 64) + (64 * 64 * 3 * 3 + 64) + (3136 * 512 + 512)
+              + (512 * 6 + 6))
     if n_parameters != nature:
         raise AssertionError(f"{name}: {n_parameters:,} parameters; the Nature network for 6 actions has {nature:,}")
     passed(name, "32x8s4, 64x4s2, 64x3s1, 3136 -> 512 -> n_actions, uint8 scaled inside")
 
 
+@functools.cache  # a check run again (its hidden part, a second try) replays the same games: play them once
 def stored_pong_rollout(seed: int, episodes: int = 4, episode_frames: int = 120, capacity: int = 64):
     """A seeded random Pong rollout through a small ``FrameReplayBuffer`` (short episodes, a wrapped ring).
 
     Returns the buffer, the absolute indices of the newest frames of the transitions
     it still holds, their episodes' first frames, and gymnasium's
-    ``(observation, next_observation)`` stacks of those transitions.
+    ``(observation, next_observation)`` stacks of those transitions, all read-only.
     """
     env = make_atari("ALE/Pong-v5", stack_size=STACK, max_episode_steps=episode_frames)  # 4 frames per step
     buffer = buffers.FrameReplayBuffer(capacity, stack_size=STACK)
@@ -139,7 +144,11 @@ def stored_pong_rollout(seed: int, episodes: int = 4, episode_frames: int = 120,
     oldest = buffer.frames_written - capacity  # frames before it have been overwritten by the ring
     held = [t for t in stacks if t >= oldest and max(t - STACK, buffer.episode_start[t % capacity]) >= oldest]
     newest = np.array(held)
-    return buffer, newest, buffer.episode_start[newest % capacity], [stacks[t] for t in newest]
+    starts = buffer.episode_start[newest % capacity]
+    expected = [stacks[t] for t in newest]
+    for array in [buffer.frames, newest, starts, *(stack for pair in expected for stack in pair)]:
+        array.flags.writeable = False  # shared by every call: no caller may change them
+    return buffer, newest, starts, expected
 
 
 def stack_window(student, seed: int = 0) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import tempfile
 from pathlib import Path
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -94,9 +95,10 @@ class _ScriptedWalker(gym.Env):
 
     observation_space = gym.spaces.Box(-1, 1, (1,), dtype=np.float32)
     action_space = gym.spaces.Box(-1, 1, (4,), dtype=np.float32)
-    SCRIPT = [(0.3, False, False), (-100.0, True, False), (1.5, True, False), (-0.4, True, False), (-0.2, False, True),
-              (-100.0, False, True)]  # a step, a fall, two finishes (the second cost more torque than it gained),
-    # a time limit, and a -100 that the time limit cut
+    SCRIPT: ClassVar[list[tuple[float, bool, bool]]] = [(0.3, False, False), (-100.0, True, False), (1.5, True, False),
+                                                        (-0.4, True, False), (-0.2, False, True), (-100.0, False, True)]
+    # a step, a fall, two finishes (the second cost more torque than it gained), a time limit, and a -100 that the
+    # time limit cut
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -128,7 +130,8 @@ def fall_penalty(student, seed: int = 0) -> None:
                              "-0.4); penalise only the fall (reward exactly -100)")
     if rewards[5] != -100.0:
         raise AssertionError(f"{name}: a -100 that does not terminate is no fall; check terminated too")
-    if [step[2:4] for step in steps] != [(terminated, truncated) for _, terminated, truncated in _ScriptedWalker.SCRIPT]:
+    if [step[2:4] for step in steps] != [(terminated, truncated)
+                                         for _, terminated, truncated in _ScriptedWalker.SCRIPT]:
         raise AssertionError(f"{name}: keep terminated and truncated as the environment returns them, in that order")
     if rewards != expected:
         raise AssertionError(f"{name}: rewards {rewards} on the scripted steps, expected {expected}")

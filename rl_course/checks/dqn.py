@@ -32,7 +32,8 @@ def make_batch(seed: int, size: int = 12, obs_dim: int = 4, n_actions: int = 3) 
     generator = torch.Generator().manual_seed(seed)
     terminated = torch.tensor([0, 1, 0, 0, 1, 0] * (size // 6) + [0] * (size % 6), dtype=torch.float32)
     truncated = torch.tensor([0, 0, 1, 0, 1, 0] * (size // 6) + [0] * (size % 6), dtype=torch.float32)
-    return Batch(torch.randn(size, obs_dim, generator=generator), torch.randint(n_actions, (size,), generator=generator),
+    return Batch(torch.randn(size, obs_dim, generator=generator),
+                 torch.randint(n_actions, (size,), generator=generator),
                  torch.randn(size, generator=generator), torch.randn(size, obs_dim, generator=generator),
                  terminated, truncated)
 
@@ -107,7 +108,8 @@ def check_batch_unchanged(name: str, batch: Batch, before: Batch) -> None:
 
 def _check_target(student_target, expected, name, mistakes, batch_size):
     if not isinstance(student_target, torch.Tensor):
-        raise AssertionError(f"{name}: return a torch tensor of shape ({batch_size},), got {type(student_target).__name__}")
+        raise AssertionError(f"{name}: return a torch tensor of shape ({batch_size},), got "
+                             f"{type(student_target).__name__}")
     if student_target.requires_grad:
         raise AssertionError(f"{name}: the target carries a gradient; compute it under torch.no_grad() (or "
                              ".detach() it): the loss must not push the target towards Q(s, a)")

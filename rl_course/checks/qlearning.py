@@ -3,6 +3,8 @@ the epsilon schedule and the training loop."""
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import gymnasium as gym
 import numpy as np
 
@@ -173,7 +175,8 @@ def _check_update(student, name: str, seed: int, with_next_action: bool) -> None
         got.append(student_table[s, a])
     old, alphas = key["old"], key["alphas"]
     wrong = dict(key["mistakes"])
-    wrong["forgets the learning rate: Q(s, a) must move by alpha * TD error, not jump to the target"] = old + key["errors"]
+    wrong["forgets the learning rate: Q(s, a) must move by alpha * TD error, not jump to the target"] = (
+        old + key["errors"])
     wrong["the TD error has the wrong sign: it is target - Q(s, a), and Q(s, a) moves towards the target"] = (
         old - alphas * key["errors"])
     expect(got, key["updated"], what=f"{name}: the updated Q(s, a) on 12 test transitions", mistakes=wrong)
@@ -231,9 +234,10 @@ class Corridor(gym.Env):
 
     observation_space = gym.spaces.Discrete(5)
     action_space = gym.spaces.Discrete(2)
-    P = {state: {action: [(1.0, min(max(state + 2 * action - 1, 0), 4), float(state == 3 and action == 1),
-                           state == 3 and action == 1)] for action in (0, 1)} for state in range(4)}
-    P[4] = {action: [(1.0, 4, 0.0, True)] for action in (0, 1)}
+    P: ClassVar[dict] = ({state: {action: [(1.0, min(max(state + 2 * action - 1, 0), 4),
+                                           float(state == 3 and action == 1), state == 3 and action == 1)]
+                                  for action in (0, 1)} for state in range(4)}
+                         | {4: {action: [(1.0, 4, 0.0, True)] for action in (0, 1)}})
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -317,7 +321,8 @@ def train_q_learning(student, seed: int = 0) -> None:
     _check_reset_seeds(name, corridor, seed, 300)
     if not q_table.any():
         raise AssertionError(f"{name}: the Q-table is still all zeros after 300 episodes: the agent never reached the "
-                             "goal; choose each action with epsilon_greedy(q_table[state], epsilon, rng), which explores")
+                             "goal; choose each action with epsilon_greedy(q_table[state], epsilon, rng), which "
+                             "explores")
     if not q_table[1:].any():
         raise AssertionError(f"{name}: only the start state's Q-values changed; after each step the next "
                              "state becomes the current one (state = next_state)")
@@ -354,8 +359,8 @@ def sarsa_inputs() -> list[tuple[str, gym.Env, int, float, float]]:
     The corridor learns something; the endless reward is cut by its time limit at every episode.
     """
     return [("on the corridor", gym.wrappers.TimeLimit(Corridor(), max_episode_steps=30), 200, 0.5, 0.9),
-            ("with reward 1 per step and a 5-step time limit", gym.wrappers.TimeLimit(EndlessReward(),
-                                                                                       max_episode_steps=5), 50, 0.5, 0.5)]
+            ("with reward 1 per step and a 5-step time limit",
+             gym.wrappers.TimeLimit(EndlessReward(), max_episode_steps=5), 50, 0.5, 0.5)]
 
 
 def train_sarsa(student, seed: int = 0) -> None:
@@ -366,7 +371,7 @@ def train_sarsa(student, seed: int = 0) -> None:
         called = []
 
         def epsilon_at(episode):
-            called.append(episode)
+            called.append(episode)  # noqa: B023  (epsilon_at is called within this iteration only)
             return 0.3
 
         env = EpisodeRules(env)
@@ -385,5 +390,6 @@ def train_sarsa(student, seed: int = 0) -> None:
                what=f"{name}: the Q-table after {n_episodes} episodes {where} (epsilon 0.3, seed {seed}; choose "
                     "the first action right after the reset, each next action right after env.step, both with "
                     "epsilon_greedy(q_table[s], epsilon, rng))")
-        expect(returns, expected["returns"], atol=1e-9, what=f"{name}: the returns of the {n_episodes} episodes {where}")
+        expect(returns, expected["returns"], atol=1e-9,
+               what=f"{name}: the returns of the {n_episodes} episodes {where}")
     passed(name, "on-policy: the next action chosen before the update is the one taken; bootstraps through time limits")

@@ -150,7 +150,7 @@ def random_transitions(seed: int) -> tuple:
     return tuple(transitions)
 
 
-def small_agent(agent_class, seed: int, update_freq: int = 2):
+def small_agent(agent_class, seed: int, policy_delay: int = 2):
     """A small TD3 agent on Pendulum with a replay buffer of random transitions."""
     env = gym.make("Pendulum-v1")
     torch.manual_seed(seed)
@@ -161,7 +161,7 @@ def small_agent(agent_class, seed: int, update_freq: int = 2):
         buffer.add(*transition)
     # none of the hyperparameters at TD3BaseAgent's default, so that a value written into the update shows
     return agent_class(env, buffer, actor, *critics, noise.GaussianNoise(1, 0.1, seed), seed, batch_size=32,
-                       update_freq=update_freq, lr_actor=1e-2, lr_critic=1e-2, saturation_penalty=0.5, gamma=0.9,
+                       policy_delay=policy_delay, lr_actor=1e-2, lr_critic=1e-2, saturation_penalty=0.5, gamma=0.9,
                        target_noise=0.3, noise_clip=0.4)
 
 
@@ -177,16 +177,16 @@ def one_update(agent, step: int) -> dict[str, np.ndarray]:
     return parameters_of(agent)
 
 
-# The settings a TD3 agent is checked in: (what, the agent's switches, small_agent's update_freq, the updates
+# The settings a TD3 agent is checked in: (what, the agent's switches, small_agent's policy delay, the updates
 # compared). The ablations turn one trick off at a time, so each branch of each switch has to be right on its
 # own. Two updates show a wrong target (Adam's first step only sees the gradient's sign); three, a delay of 3.
 UPDATE_SETTINGS = [("TD3", {}, 2, 4), ("twin_q = False", {"twin_q": False}, 2, 2),
                    ("target_smoothing = False", {"target_smoothing": False}, 2, 2), ("update_freq = 3", {}, 3, 3)]
 
 
-def switched_agent(agent_class, seed: int, switches: dict, update_freq: int):
+def switched_agent(agent_class, seed: int, switches: dict, policy_delay: int):
     """``small_agent`` with the switches set on the agent, as the ablations of notebook 05 set them."""
-    agent = small_agent(agent_class, seed, update_freq)
+    agent = small_agent(agent_class, seed, policy_delay)
     for switch, value in switches.items():
         setattr(agent, switch, value)
     return agent
@@ -203,8 +203,8 @@ def td3_update(agent_class, seed: int = 0) -> None:
     name = "TD3Agent.update_behavior_network"
     decide_agent_actions(agent_class, seed)
     key = answer("td3.td3_update", seed=seed)
-    for setting, switches, update_freq, _ in UPDATE_SETTINGS:
-        student = run_student(switched_agent, agent_class, seed, switches, update_freq)
+    for setting, switches, policy_delay, _ in UPDATE_SETTINGS:
+        student = run_student(switched_agent, agent_class, seed, switches, policy_delay)
         where = name if setting == "TD3" else f"{name} with {setting}"
         _check_updates(where, student, key[setting], setting, twin_q=switches.get("twin_q", True))
     passed(name, "both critics every step on the clipped double-Q target, the actor and targets every 2nd step")
@@ -246,7 +246,8 @@ def _hint(network: str, setting: str) -> str:
         return ("with twin_q = False the target uses target critic 1 in place of the second one, "
                 "clipped_double_q_target(batch, target_critic_net1, target_critic_net1, ...)")
     if setting == "target_smoothing = False":
-        return "with target_smoothing = False the next actions are the target actor's, target_actor_net(s'), without noise"
+        return ("with target_smoothing = False the next actions are the target actor's, target_actor_net(s'), "
+                "without noise")
     return ("the critics learn from the clipped double-Q target with smoothed target actions "
             "(smoothed_target_action, then clipped_double_q_target), by the squared TD error")
 

@@ -7,31 +7,25 @@ all its seeds (and, for tabular entries, the Q-table), and ``NAME.pt`` the
 policy weights of deep entries (the Q-network only, no optimiser or buffer).
 
     python -m rl_course.pretrained list
+    python -m rl_course.pretrained show NAME
     python -m rl_course.pretrained evaluate NAME --episodes N [--seed S]
-    python -m rl_course.pretrained train NAME
+    python -m rl_course.pretrained train NAME      # the instructor's: rl_course.instructor.training
 """
 
 from __future__ import annotations
 
 import json
-import os
-import platform
-import shutil
-import time
 from dataclasses import dataclass
-from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import torch
 
-from rl_course import ddpg, dqn, tabular, td3
-from rl_course.checkpoints import DamagedFileError, atomic_write, locked, read_torch_file
-from rl_course.devices import default_device, describe
+from rl_course import tabular, td3
 from rl_course.envs import make_atari, make_bipedal, make_carracing
 from rl_course.evaluation import Evaluation, evaluate
-from rl_course.metrics import MetricsLog
+from rl_course.files import DamagedFileError, read_torch_file
 from rl_course.networks import Actor, NatureCNN, PixelActor, QNetwork
 
 FOLDER = Path(__file__).resolve().parent
@@ -140,173 +134,57 @@ def evaluate_pretrained(name: str, episodes: int, seed: int = DEFAULT_EVALUATION
     return evaluate(pretrained.make_env(), pretrained.policy(), range(seed, seed + episodes))
 
 
-def hardware() -> str:
-    """A one-line description of this machine's CPU, torch threads and the GPU a run trains on, for the registry."""
-    model = platform.processor() or platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        for line in cpuinfo.read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    return f"{model}, {os.cpu_count()} cores, torch on {torch.get_num_threads()} thread(s), {describe(default_device())}"
+def recorded_test(name: str, replay: int) -> Evaluation:
+    """The test episodes recorded when entry ``name`` was shipped, its first ``replay`` played again here.
 
-
-def _train_q_learning(entry: dict) -> dict:
-    env = gym.make(entry["env_id"], **entry.get("env_kwargs", {}))
-    h, episodes = entry["hyperparameters"], entry["episodes"]
-    epsilon_at = lambda episode: tabular.linear_epsilon(episode, episodes, h["epsilon_start"], h["epsilon_end"],
-                                                        h["decay_fraction"])
-    runs = [tabular.train_q_learning(env, episodes, h["alpha"], h["gamma"], epsilon_at, seed)
-            for seed in entry["seeds"]]
-    return {"q_table": runs[0][0], "curves": np.stack([returns for _, returns in runs]).astype(np.float32)}
-
-
-def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> dict:
-    """Train every seed; ship the first seed's policy network (the seed is fixed in advance, not picked).
-
-    The shipped weights are the final ones, or with ``"keep": "best"`` those
-    chosen by :func:`choose_snapshot` among the run's periodic evaluations (on
-    seeds from ``eval_seed``, apart from the test's). With ``checkpoint_every``
-    and a ``checkpoint_dir``, each seed's run is checkpointed there and a rerun
-    resumes it where it stopped.
-    """
-    h, steps = entry["hyperparameters"], entry["steps"]
-    eval_seed = entry.get("eval_seed", DEFAULT_EVALUATION_SEED)
-    keep_best = entry.get("keep", "final") == "best"
-    if keep_best and checkpoint_dir is None:
-        raise ValueError(f"{name} ships its best evaluation: give a checkpoint_dir to keep its snapshots in while training")
-    if ("finalists" in entry) != ("validation_seeds" in entry) or ("finalists" in entry and not keep_best):
-        raise ValueError(f"{name}: \"finalists\" and \"validation_seeds\" go together, with \"keep\": \"best\"")
-    arrays = {"curves": [], "train_seconds": [], "eval_seconds": []}
-    for seed in entry["seeds"]:
-        # training may use a custom reward (train_env_kwargs); evaluation always scores the task's own
-        env, eval_env = make_env(entry, **entry.get("train_env_kwargs", {})), make_env(entry)
-        agent = build(env, h, steps, seed)
-        checkpoint = None
-        if checkpoint_dir is not None and entry.get("checkpoint_every"):
-            checkpoint = checkpoint_dir / f"{name}-seed{seed}.pt"
-            if checkpoint.exists():
-                agent.load_checkpoint(checkpoint)
-                print(f"{name} seed {seed}: resumed from {checkpoint} at step {agent.total_time_step:,}", flush=True)
-        shipped = seed == entry["seeds"][0]
-        snapshots = checkpoint_dir / f"{name}-seed{seed}-snapshots" if shipped and keep_best else None
-        metrics = agent.train(steps, warmup_steps=h["warmup_steps"], update_every=h["update_every"],
-                              eval_every=entry["eval_every"], eval_seeds=range(eval_seed, eval_seed + entry["eval_episodes"]),
-                              eval_env=eval_env, checkpoint_path=checkpoint, checkpoint_every=entry.get("checkpoint_every", 0),
-                              snapshot_dir=snapshots, snapshot_names=[entry["policy_network"]],
-                              progress=checkpoint is not None)
-        eval_steps, returns = metrics.series("eval_return")
-        arrays["curves"].append(returns)
-        arrays["train_seconds"].append(agent.train_seconds)
-        arrays["eval_seconds"].append(agent.eval_seconds)
-        if shipped:  # the package gets the weights only when the run is complete
-            if keep_best:
-                choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
-                chosen = snapshots / f"step{choice['shipped_step']}.pt"
-                atomic_write(FOLDER / entry["weights"], lambda path: shutil.copyfile(chosen, path))
-                arrays.update(choice)
-            else:
-                agent.save(FOLDER / entry["weights"], names=[entry["policy_network"]])
-            arrays["episode_steps"], arrays["episode_returns"] = metrics.series("episode_return")
-    arrays = {key: np.asarray(value, dtype=np.float32 if key == "curves" else None) for key, value in arrays.items()}
-    return {**arrays, "eval_steps": eval_steps}
-
-
-def best_evaluations(metrics: MetricsLog, episodes: int, count: int) -> list[int]:
-    """The steps of the ``count`` best evaluations on ``episodes`` episodes, best first, the earlier of a tie first.
-
-    Only evaluations on as many episodes compete: a run resumed with a larger
-    evaluation (a stricter test) chooses among those, not against the luckier
-    means of fewer games.
-    """
-    steps, returns = metrics.series("eval_return")
-    _, sizes = metrics.series("eval_episodes")
-    ranked = sorted((-mean, int(step)) for step, mean, size in zip(steps, returns, sizes) if size == episodes)
-    return [step for _, step in ranked[:count]]
-
-
-def choose_snapshot(name: str, entry: dict, metrics: MetricsLog, snapshots: Path, env: gym.Env) -> dict:
-    """Which of a run's snapshots to ship: ``{"shipped_step": N}``, with the finalists' figures if any.
-
-    Without ``"finalists"``, the best evaluation's. With ``"finalists": k``, the
-    ``k`` best evaluations are each played again on the entry's
-    ``validation_seeds``, and the best of them there is shipped: a choice on a
-    few games flatters whichever weights were lucky on them, so the finalists
-    meet again on more games, none of which the test plays.
-    """
-    finalists = best_evaluations(metrics, entry["eval_episodes"], entry.get("finalists", 1))
-    missing = [step for step in finalists if not (snapshots / f"step{step}.pt").exists()]
-    if missing:
-        raise FileNotFoundError(f"{name}: the weights of the evaluations at steps {missing} are not in {snapshots}; "
-                                f"a run writes them from its start: remove its checkpoint and train it again")
-    if "validation_seeds" not in entry:
-        return {"shipped_step": finalists[0]}
-    started, means = time.perf_counter(), []
-    for step in finalists:
-        network = policy_network(name, entry, snapshots / f"step{step}.pt")
-        means.append(evaluate(env, network_policy(entry, network), entry["validation_seeds"]).mean)
-        print(f"{name}: finalist of step {step:,} scores {means[-1]:.2f} on {len(entry['validation_seeds'])} "
-              f"validation games", flush=True)
-    return {"shipped_step": finalists[int(np.argmax(means))],  # the first of a tie: the better screened
-            "finalist_steps": finalists, "finalist_validation": np.asarray(means, dtype=np.float32),
-            "validation_seconds": time.perf_counter() - started}
-
-
-def _build_ddpg(env, hyperparameters, steps, seed):
-    return ddpg.build_ddpg_agent(env, hyperparameters, seed)
-
-
-def _build_td3(env, hyperparameters, steps, seed):
-    return td3.build_td3_agent(env, hyperparameters, seed)
-
-
-DEEP_BUILDERS = {"dqn": dqn.build_dqn_agent, "ddpg": _build_ddpg, "td3": _build_td3}
-
-
-def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
-    """Rerun entry ``name``'s full-budget training and rewrite its files and registry entry.
-
-    Entries with ``checkpoint_every`` (the long runs) checkpoint into ``checkpoint_dir``
-    and resume from it: run the same command again after an interruption. It trains on the entry's
-    ``torch_threads`` (default one: faster for the small networks), as the registry's hardware line records.
+    Each replayed episode must score and last what the record says, so the figures printed from the
+    record are those of the weights that :func:`load` gives. A replay that differs raises an error
+    that names the episode (a CPU that rounds the network's sums otherwise can change a game).
     """
     entry = entry_of(name)
-    if entry["algorithm"] != "q_learning" and entry["algorithm"] not in DEEP_BUILDERS:
-        raise ValueError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
-    # a run's thread count is part of it: a resumed run must round its sums as it did before
-    torch.set_num_threads(entry.get("torch_threads", 1))
-    start = time.perf_counter()
-    if entry["algorithm"] == "q_learning":
-        arrays = _train_q_learning(entry)
-        wall_time = round(time.perf_counter() - start, 1)
-    else:
-        checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
-        arrays = _train_deep(name, entry, DEEP_BUILDERS[entry["algorithm"]], checkpoint_dir)
-        # a resumed run's time is the sum over its sessions, as its checkpoints counted it
-        wall_time = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()
-                                + arrays.get("validation_seconds", 0.0)), 1)
-    write_arrays(FOLDER / entry["file"], arrays)
-    return update_entry(name, lambda fresh: fresh.update(wall_time_s=wall_time, hardware=hardware()))
+    if "test" not in entry:
+        raise KeyError(f"{name} has no recorded test; record it with "
+                       f"`python -m rl_course.pretrained evaluate {name} --record`")
+    record = Evaluation(tuple(entry["test"]["seeds"]), np.array(entry["test"]["returns"], dtype=float),
+                        np.array(entry["test"]["lengths"], dtype=int))
+    if not 0 <= replay <= len(record.seeds):
+        raise ValueError(f"replay must be 0 to {len(record.seeds)}, the recorded episodes; got {replay}")
+    if replay:
+        run = load(name)
+        replayed = evaluate(run.make_env(), run.policy(), record.seeds[:replay])
+        for i in range(replay):
+            if abs(replayed.returns[i] - record.returns[i]) > 1e-3 or replayed.lengths[i] != record.lengths[i]:
+                raise AssertionError(
+                    f"{name}: the test episode on seed {record.seeds[i]} scored {replayed.returns[i]:.2f} in "
+                    f"{replayed.lengths[i]} steps here, {record.returns[i]:.2f} in {record.lengths[i]} when "
+                    f"recorded on {entry['test']['hardware']}: this machine rounds the network's sums differently")
+    return record
 
 
-def write_arrays(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``arrays`` into the ``.npz`` file ``path``, compressed, atomically."""
-    def write(temporary):
-        with open(temporary, "wb") as file:  # a file object, so numpy does not append ".npz" to the name
-            np.savez_compressed(file, **arrays)
-    atomic_write(path, write)
+def provenance(name: str) -> str:
+    """How entry ``name``'s run was made, one line a fact: what a notebook's closing cell prints
+    (``python -m rl_course.pretrained show NAME``)."""
+    entry = entry_of(name)
+    lines = [f"{name}: {entry['algorithm']} on {entry['env_id']}, for {entry['notebook']}",
+             f"  budget     {entry['budget']}",
+             f"  seeds      {entry['seeds']}",
+             f"  command    {entry['command']}",
+             f"  took       {duration(entry['wall_time_s'])}, evaluations included" if entry.get("wall_time_s")
+             else "  took       - (not trained yet)",
+             f"  on         {entry.get('hardware', '-')}"]
+    if "finalists" in entry:
+        lines.append(f"  shipped    the best of its {entry['finalists']} best evaluations, replayed on "
+                     f"{len(entry['validation_seeds'])} validation games")
+    elif entry.get("keep") == "best":
+        lines.append("  shipped    the weights of its best evaluation")
+    lines.append("  hyperparameters " + json.dumps(entry.get("hyperparameters", {}), ensure_ascii=False))
+    return "\n".join(lines)
 
 
-def update_entry(name: str, change: Callable[[dict], None]) -> dict:
-    """Apply ``change`` to entry ``name`` of ``registry.json`` as it is now, and write it back atomically.
-
-    The registry is read, changed and written under a lock, so two runs that finish at once (a training
-    and an ablation of one entry, or of two) both keep what they wrote. Returns the changed entry.
-    """
-    with locked(REGISTRY):
-        entries = registry()
-        change(entries[name])
-        text = json.dumps(entries, indent=2, ensure_ascii=False) + "\n"  # the ablations' variants are named "σ=0.1"
-        atomic_write(REGISTRY, lambda path: path.write_text(text, encoding="utf-8"))
-    return entries[name]
+def duration(seconds: float) -> str:
+    """``seconds`` as a person reads a run's length: "45 s", "12 min", "3.5 h"."""
+    if seconds < 100:
+        return f"{seconds:.0f} s"
+    if seconds < 6000:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"

@@ -1,4 +1,4 @@
-"""python -m rl_course.grade SUBMISSION... --out grades.csv"""
+"""python -m rl_course.instructor.grade SUBMISSION... --out grades.csv"""
 
 from __future__ import annotations
 
@@ -7,14 +7,14 @@ import os
 import sys
 from pathlib import Path
 
-from rl_course.arguments import positive_float
-from rl_course.grade import DEFAULT_TIME_LIMIT, grade, report
-from rl_course.grade.submission import find_submissions
-from rl_course.release import DEFAULT_SOURCE
+from rl_course.arguments import positive_float, positive_int
+from rl_course.instructor.grade import DEFAULT_JOBS, DEFAULT_TIME_LIMIT, grade, report
+from rl_course.instructor.grade.submission import find_submissions
+from rl_course.instructor.release import DEFAULT_SOURCE
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rl_course.grade",
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor.grade",
                                      description="Grade student notebooks with the visible and hidden checks.")
     parser.add_argument("submissions", nargs="+", type=Path,
                         help="notebooks, or folders searched for them; a notebook's folder names its student")
@@ -23,6 +23,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="folder of the instructor notebooks (default: the course's notebooks/)")
     parser.add_argument("--time-limit", type=positive_float, default=DEFAULT_TIME_LIMIT,
                         help=f"seconds each notebook may run, checks included (default: {DEFAULT_TIME_LIMIT})")
+    parser.add_argument("--jobs", type=positive_int, default=DEFAULT_JOBS,
+                        help=f"submissions run at once, each in its own kernel (default: {DEFAULT_JOBS}, one per core)")
     args = parser.parse_args(argv)
     folder = args.out.parent if str(args.out.parent) else Path(".")
     if not folder.is_dir():  # found now, not after grading the whole class
@@ -31,7 +33,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--out {args.out}: cannot write a file there; name a CSV file in a folder you can write to")
     try:
         graded = grade(args.submissions, args.instructor, args.time_limit,
-                       progress=lambda message: print(message, file=sys.stderr, flush=True))
+                       progress=lambda message: print(message, file=sys.stderr, flush=True), jobs=args.jobs)
     except FileNotFoundError as error:
         parser.exit(2, f"grading failed: {error}\n")
     empty = [str(path) for path in args.submissions if path.is_dir() and not find_submissions([path])]

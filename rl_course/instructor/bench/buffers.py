@@ -1,6 +1,6 @@
 """Frame replay memory and sampling speed, ours against Stable-Baselines3, on the same Pong frames.
 
-    python -m rl_course.bench buffers [--capacity 100000] [--samples 1000]
+    python -m rl_course.instructor.bench buffers [--capacity 100000] [--samples 1000]
 
 Both buffers hold ``capacity`` transitions of 4-frame 84x84 stacks built from a
 real Pong rollout (cycled to fill the buffers); each then samples batches of 32
@@ -17,12 +17,37 @@ import time
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from rl_course.buffers import FrameReplayBuffer
 from rl_course.envs import make_atari
-from rl_course.frames import FrameStack
+from rl_course.frames import initial_frame_stack, next_frame_stack
 
 STACK, BATCH = 4, 32
+
+
+class FrameStack:
+    """The stacks of a rollout, built from notebook 03's lesson: ``reset(frame)`` and ``step(frame)`` return the
+    stack ``(k, height, width)``, a new array each time."""
+
+    def __init__(self, stack_size: int = 4):
+        if stack_size < 1:
+            raise ValueError(f"stack_size must be at least 1, got {stack_size}")
+        self.stack_size = stack_size
+        self.frames: np.ndarray | None = None
+
+    def reset(self, frame: np.ndarray) -> np.ndarray:
+        self.frames = initial_frame_stack(torch.as_tensor(np.asarray(frame)), self.stack_size)[0].numpy()
+        return self.frames.copy()
+
+    def step(self, frame: np.ndarray) -> np.ndarray:
+        if self.frames is None:
+            raise RuntimeError("call reset(first_frame) before step(frame)")
+        frame = np.asarray(frame)
+        if frame.shape != self.frames.shape[1:]:
+            raise ValueError(f"frames must have shape {self.frames.shape[1:]}, got {frame.shape}")
+        self.frames = next_frame_stack(torch.from_numpy(self.frames).unsqueeze(0), torch.as_tensor(frame))[0].numpy()
+        return self.frames.copy()
 
 
 def pong_transitions(n_steps: int, seed: int = 0):
@@ -50,7 +75,7 @@ def median_us(sample, rng, n: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rl_course.bench buffers")
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor.bench buffers")
     parser.add_argument("--capacity", type=int, default=100_000)
     parser.add_argument("--samples", type=int, default=1000, help="batches timed per buffer")
     args = parser.parse_args(argv)

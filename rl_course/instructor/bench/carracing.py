@@ -1,6 +1,6 @@
 """Pixel TD3 on CarRacing: agent steps per second of the real training loop, before and after its speed-ups.
 
-    python -m rl_course.bench carracing [--steps 200] [--rounds 4] [--threads 2]
+    python -m rl_course.instructor.bench carracing [--steps 200] [--rounds 4] [--threads 2]
 
 One ``carracing-td3`` agent, with the entry's hyperparameters and its full-size replay
 memory, is filled by its random warm-up; then ``Agent.train`` runs on past it, learning
@@ -58,7 +58,7 @@ def measure(steps: int, rounds: int, new_threads: int, warmup: int | None = None
     warmup = h["warmup_steps"] if warmup is None else warmup
     envs = {"baseline": pretrained.make_env(entry, env_id="CarRacing-v3", **entry.get("train_env_kwargs", {})),
             "new": pretrained.make_env(entry, **entry.get("train_env_kwargs", {}))}
-    agent = td3.build_td3_agent(envs["new"], h, seed=0)
+    agent = td3.build_td3_agent(envs["new"], h, entry["steps"], seed=0)
     threads = {"baseline": entry.get("torch_threads", 1), "new": new_threads}
     started = time.perf_counter()
     agent.train(warmup, warmup_steps=warmup, progress=False)  # random actions fill the memory: not timed
@@ -82,7 +82,8 @@ def measure(steps: int, rounds: int, new_threads: int, warmup: int | None = None
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rl_course.bench carracing", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor.bench carracing",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=positive_int, default=200, help="agent steps timed per design")
     parser.add_argument("--rounds", type=positive_int, default=4, help="alternating rounds the steps are cut into")
     parser.add_argument("--threads", type=positive_int, default=2, help="torch threads of the new design")

@@ -1,34 +1,40 @@
 """The student edition: the instructor's notebooks with the solutions taken out.
 
-    python -m rl_course.release --out workbook
+    python -m rl_course.instructor.release --out workbook
 
 In every code cell, each region between ``### BEGIN SOLUTION`` and
 ``### END SOLUTION`` becomes ``# TODO: <hint>`` and ``raise NotImplementedError``
 (the hint is the region's first line when that line is a ``# TODO:`` comment),
 and each region between ``### BEGIN HIDDEN TESTS`` and ``### END HIDDEN TESTS``
-is removed. Outputs are cleared from the first TODO cell on, since they show
+is removed. In every markdown cell, each region between ``<!-- BEGIN ANSWER -->`` and
+``<!-- END ANSWER -->`` (a model answer to a question, invisible markers in the instructor's
+notebook) becomes a line for the student's own answer. Outputs are cleared from the first TODO cell on, since they show
 what the solutions produce; the outputs before it (setup, environment tours)
 are kept. Each edition records the instructor notebook it comes from in its
-metadata (``rl_course.notebook``), so that ``python -m rl_course.grade`` can
+metadata (``rl_course.notebook``), so that ``python -m rl_course.instructor.grade`` can
 match a submission to its answer key even when the student renamed the file.
 The library's student edition, without solutions, goes to ``package/``
-beside the notebooks (``rl_course.student_package``).
+beside the notebooks (``rl_course.instructor.student_package``).
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
 import copy
 import re
 from pathlib import Path
 
 import nbformat
 
+from rl_course.instructor import student_package
+from rl_course.instructor.lesson_index import is_todo_cell
+
 MARKERS = {"SOLUTION": ("### BEGIN SOLUTION", "### END SOLUTION"),
-           "HIDDEN TESTS": ("### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS")}
+           "HIDDEN TESTS": ("### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"),
+           "ANSWER": ("<!-- BEGIN ANSWER -->", "<!-- END ANSWER -->")}
 TODO_STUB = "raise NotImplementedError"
-DEFAULT_SOURCE = Path(__file__).resolve().parent.parent / "notebooks"
+ANSWER_STUB = "**Your answer:** *(double-click to write it here)*"
+DEFAULT_SOURCE = Path(__file__).resolve().parents[2] / "notebooks"
 
 
 class ReleaseError(ValueError):
@@ -63,15 +69,24 @@ def regions(source: str, kind: str, where: str) -> list[tuple[int, int]]:
 def student_source(source: str, where: str) -> str:
     """``source`` with solutions replaced by TODO stubs and hidden tests removed."""
     lines = source.splitlines()
-    replacement: dict[int, list[str]] = {}
-    skipped: set[int] = set()
+    spans = []
     for first, last in regions(source, "SOLUTION", where):
         indent = re.match(r"\s*", lines[first]).group()
-        replacement[first] = [indent + line for line in todo_hint(lines[first + 1:last])] + [indent + TODO_STUB]
-        skipped.update(range(first + 1, last + 1))
-    for first, last in regions(source, "HIDDEN TESTS", where):
-        replacement[first] = []
-        skipped.update(range(first + 1, last + 1))
+        spans.append((first, last, [indent + line for line in todo_hint(lines[first + 1:last])] + [indent + TODO_STUB]))
+    spans += [(first, last, []) for first, last in regions(source, "HIDDEN TESTS", where)]
+    return replace_spans(lines, spans)
+
+
+def student_markdown(source: str, where: str) -> str:
+    """A markdown cell with each model answer replaced by a line for the student's own."""
+    return replace_spans(source.splitlines(), [(first, last, [ANSWER_STUB])
+                                               for first, last in regions(source, "ANSWER", where)])
+
+
+def replace_spans(lines: list[str], spans: list[tuple[int, int, list[str]]]) -> str:
+    """``lines`` with each span ``(first, last, replacement)`` of line numbers, markers included, replaced."""
+    replacement = {first: new_lines for first, _, new_lines in spans}
+    skipped = {number for first, last, _ in spans for number in range(first + 1, last + 1)}
     out = []
     for number, line in enumerate(lines):
         if number in replacement:
@@ -95,16 +110,6 @@ def todo_hint(solution: list[str]) -> list[str]:
     return hint or ["# TODO: your code here"]
 
 
-def is_todo_cell(cell) -> bool:
-    return cell.cell_type == "code" and MARKERS["SOLUTION"][0] in cell.source
-
-
-def todo_definitions(notebook) -> list[str]:
-    """The names of the functions and classes that the notebook's TODO cells define, in order."""
-    return [node.name for cell in notebook.cells if is_todo_cell(cell) for node in ast.parse(cell.source).body
-            if isinstance(node, (ast.FunctionDef, ast.ClassDef))]
-
-
 def student_notebook(notebook, name: str):
     """The student edition of one instructor notebook (a new object; the input is untouched)."""
     edition = copy.deepcopy(notebook)
@@ -112,6 +117,8 @@ def student_notebook(notebook, name: str):
     edition.metadata["rl_course"] = {"notebook": name}
     past_first_todo = False
     for index, cell in enumerate(edition.cells):
+        if cell.cell_type == "markdown":
+            cell.source = student_markdown(cell.source, f"{name}, cell {index}")
         if cell.cell_type != "code":
             continue
         past_first_todo = past_first_todo or is_todo_cell(cell)
@@ -125,8 +132,6 @@ def student_notebook(notebook, name: str):
 def release(source: Path, out: Path, package: bool = True) -> list[Path]:
     """Write the student edition of every notebook in ``source`` to ``out``, and with ``package`` the
     library's student edition to ``out/package``; return the paths written."""
-    from rl_course import student_package
-
     notebooks = sorted(Path(source).glob("*.ipynb"))
     if not notebooks:
         raise ReleaseError(f"no notebooks in {source}; pass --source with the folder of the instructor notebooks")
@@ -142,7 +147,8 @@ def release(source: Path, out: Path, package: bool = True) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rl_course.release", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor.release",
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="folder for the student notebooks")
     parser.add_argument("--source", type=Path, default=DEFAULT_SOURCE, help="folder of the instructor notebooks")
     args = parser.parse_args(argv)

@@ -108,7 +108,8 @@ def linear_epsilon(seed: int) -> list[dict]:
     for n_episodes, start, end, fraction in schedule_settings(seed):
         episodes = np.arange(n_episodes + 1)
         unclamped = start + episodes / (fraction * n_episodes) * (end - start)
-        schedule = lambda progress: start + np.minimum(progress, 1) * (end - start)
+        # B023: schedule is called within this iteration only, with this iteration's start and end
+        schedule = lambda progress: start + np.minimum(progress, 1) * (end - start)  # noqa: B023
         answers.append({
             "expected": np.array([tabular.linear_epsilon(int(e), n_episodes, start, end, fraction) for e in episodes]),
             "mistakes": {
@@ -154,7 +155,8 @@ def train_sarsa(seed: int) -> list[dict]:
     answers = []
     for _, env, n_episodes, alpha, gamma in sarsa_inputs():
         q_table, returns = tabular.train_sarsa(env, n_episodes, alpha, gamma, lambda episode: 0.3, seed)
-        loop = lambda **mistake: _sarsa_loop(env, n_episodes, alpha, gamma, seed, **mistake)
+        # B023: loop is called within this iteration only, with this iteration's inputs
+        loop = lambda **mistake: _sarsa_loop(env, n_episodes, alpha, gamma, seed, **mistake)  # noqa: B023
         answers.append({"q_table": q_table, "returns": returns, "mistakes": {
             "takes another action than the one it bootstrapped from: the next step must take next_action":
                 loop(takes_next_action=False),
@@ -162,7 +164,8 @@ def train_sarsa(seed: int) -> list[dict]:
                 loop(update="q_learning"),
             "treats the time limit as terminal; pass `terminated` (not `terminated or truncated`) to the update":
                 loop(cut_is_terminal=True),
-            "chooses the next action in the current state; choose it in the next one, epsilon_greedy(q_table[next_state])":
+            "chooses the next action in the current state; choose it in the next one, "
+            "epsilon_greedy(q_table[next_state])":
                 loop(chooses_in_next_state=False),
         }})
     return answers

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import nbformat
 
-from rl_course.grade.answer_key import AnswerKey, Check
-
+from rl_course.instructor.grade.answer_key import AnswerKey, Check
 
 
 def check_source(check: Check) -> str:
@@ -27,7 +26,7 @@ def check_source(check: Check) -> str:
     """
     verify = f"_rl_course_verify_checks({list(check.answers)!r})"
     return ("from rl_course import check\n"
-            "from rl_course.grade.guard import verify_checks as _rl_course_verify_checks\n"
+            "from rl_course.instructor.grade.guard import verify_checks as _rl_course_verify_checks\n"
             f"{verify}\n{check.source}\n{verify}\n")
 
 
@@ -78,7 +77,7 @@ def read_json(path: Path) -> dict:
 
 def matching_name(path: Path, raw: dict | None, names: list[str]) -> str:
     """The instructor notebook a submission answers: the one its metadata names (written by
-    ``rl_course.release``), else the one its file name is or starts with ("01_qlearning-Copy1")."""
+    ``rl_course.instructor.release``), else the one its file name is or starts with ("01_qlearning-Copy1")."""
     recorded = ((raw or {}).get("metadata") or {}).get("rl_course", {}).get("notebook")
     if recorded in names:
         return recorded

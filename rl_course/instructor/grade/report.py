@@ -8,8 +8,8 @@ from collections import Counter
 from itertools import groupby
 from pathlib import Path
 
-from rl_course.checkpoints import atomic_write
-from rl_course.grade import GradedNotebook
+from rl_course.files import atomic_write
+from rl_course.instructor.grade import GradedNotebook
 
 COLUMNS = ("student", "notebook", "check", "part", "passed", "points", "max_points", "message")
 

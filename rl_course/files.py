@@ -86,7 +86,8 @@ def read_torch_file(path: str | Path, device: str | torch.device = "cpu", what: 
         raise FileNotFoundError(f"{path}: no such {what}")
     try:
         state = torch.load(path, map_location=device, weights_only=True)
-    except Exception as error:  # whatever its unpickler or zip reader meets; torch's message would suggest unsafe loading
+    except Exception as error:  # whatever its unpickler or zip reader meets; torch's message would suggest
+        # unsafe loading
         reason = "it is empty" if path.stat().st_size == 0 else f"truncated or garbled: {type(error).__name__}"
         raise DamagedFileError(f"{path} is not a readable {what} ({reason}); {remedy}") from None
     if not isinstance(state, dict):

@@ -7,9 +7,17 @@ import numpy as np
 import torch
 
 from rl_course import ddpg, networks, noise
-from rl_course.checks.ddpg import (OU_INPUTS, actor_loss_inputs, critic_inputs, flat_state, soft_update_inputs,
-                                   squash_edge_inputs, squash_inputs, target_inputs)
-from rl_course.checks.key.dqn import CURRENT_OBSERVATIONS, masking_mistakes
+from rl_course.checks.ddpg import (
+    OU_INPUTS,
+    actor_loss_inputs,
+    critic_inputs,
+    flat_state,
+    soft_update_inputs,
+    squash_edge_inputs,
+    squash_inputs,
+    target_inputs,
+)
+from rl_course.instructor.key.dqn import CURRENT_OBSERVATIONS, masking_mistakes
 
 
 def squash_to_bounds(seed: int) -> dict:
@@ -75,7 +83,8 @@ def ou_step(seed: int) -> dict:
         "scales the noise by dt; Brownian increments grow with sqrt(dt)": state + drift + sigma * dt * draw,
         "the drift pushes away from mu; it is theta (mu - x) dt": state - drift + sigma * np.sqrt(dt) * draw,
         "forgets the drift, so the noise is a random walk that wanders off": state + sigma * np.sqrt(dt) * draw,
-        "does not scale the drift by dt; it is theta (mu - x) dt": state + theta * (mu - state) + sigma * np.sqrt(dt) * draw,
+        "does not scale the drift by dt; it is theta (mu - x) dt":
+            state + theta * (mu - state) + sigma * np.sqrt(dt) * draw,
         "draws one normal number for all dimensions; draw one per dimension, rng.normal(size=state.shape)":
             state + drift + sigma * np.sqrt(dt) * np.random.default_rng(seed).normal(),
     }}

@@ -1,7 +1,7 @@
 """Run one assembled submission in a fresh kernel and read what each check did.
 
 The kernel starts in the submission's temporary working folder with the
-quick budget, runs the guard (``rl_course.grade.guard``) before any student
+quick budget, runs the guard (``rl_course.instructor.grade.guard``) before any student
 cell, then the steps one by one, each with what is left of the notebook's
 time limit. A failing cell does not stop the others, so every check gets
 its own verdict; after the time limit, or when the kernel dies, the
@@ -22,14 +22,14 @@ import nbformat
 from nbclient import NotebookClient
 from nbclient.exceptions import DeadKernelError
 
-from rl_course.grade.answer_key import Check
-from rl_course.grade.submission import Step
+from rl_course.instructor.grade.answer_key import Check
+from rl_course.instructor.grade.submission import Step
 
 GUARD_SECONDS = 120  # the guard imports the library (torch): not the student's time
 REPORT_SECONDS = 15
 ANSI_ESCAPES = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 NOT_IMPLEMENTED = "not implemented: the TODO still raises NotImplementedError"
-TIMED_OUT = "rl_course.grade: time limit"  # the error name of a cell stopped by the time limit
+TIMED_OUT = "grading: time limit"  # the error name of a cell stopped by the time limit
 
 
 @dataclass
@@ -62,7 +62,7 @@ def kernel_environment(work_folder: Path) -> dict[str, str]:
 
 
 def guard_source(work_folder: Path, denied_reads: list[Path], solution_names: list[str]) -> str:
-    return ("from rl_course.grade import guard as _rl_course_guard\n"
+    return ("from rl_course.instructor.grade import guard as _rl_course_guard\n"
             f"_rl_course_guard.install({str(work_folder)!r}, {[str(p) for p in denied_reads]!r}, {solution_names!r})")
 
 
@@ -76,7 +76,8 @@ def run_steps(steps: list[Step], work_folder: Path, denied_reads: list[Path], so
     replies = []
     # on a timeout nbclient interrupts the kernel and records this error as the cell's reply
     client = NotebookClient(nbformat.v4.new_notebook(cells=cells), kernel_name="python3", allow_errors=True,
-                            interrupt_on_timeout=True, error_on_timeout={"ename": TIMED_OUT, "evalue": "", "traceback": []},
+                            interrupt_on_timeout=True,
+                            error_on_timeout={"ename": TIMED_OUT, "evalue": "", "traceback": []},
                             on_cell_executed=lambda execute_reply, **_: replies.append(execute_reply["content"]),
                             shutdown_kernel="immediate", resources={"metadata": {"path": str(work_folder)}})
     outcome = Outcome()

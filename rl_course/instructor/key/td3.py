@@ -10,10 +10,22 @@ import torch
 import torch.nn.functional as F
 
 from rl_course import envs, noise, td3
-from rl_course.checks.key.dqn import CURRENT_OBSERVATIONS, masking_mistakes
-from rl_course.checks.td3 import (HIGH, LOW, UPDATE_SETTINGS, ScriptedCar, TimeLimitedCar, acting_inputs,
-                                  clipped_target_inputs, critic_step_inputs, exploration_inputs, grass_script,
-                                  networks_for, one_update, switched_agent)
+from rl_course.checks.td3 import (
+    HIGH,
+    LOW,
+    UPDATE_SETTINGS,
+    ScriptedCar,
+    TimeLimitedCar,
+    acting_inputs,
+    clipped_target_inputs,
+    critic_step_inputs,
+    exploration_inputs,
+    grass_script,
+    networks_for,
+    one_update,
+    switched_agent,
+)
+from rl_course.instructor.key.dqn import CURRENT_OBSERVATIONS, masking_mistakes
 
 
 def clipped_double_q_target(seed: int) -> dict:
@@ -21,7 +33,8 @@ def clipped_double_q_target(seed: int) -> dict:
     with torch.no_grad():
         q1, q2 = critic1(batch.next_observations, next_actions), critic2(batch.next_observations, next_actions)
         now = torch.min(critic1(batch.observations, next_actions), critic2(batch.observations, next_actions))
-        stored = torch.min(critic1(batch.next_observations, batch.actions), critic2(batch.next_observations, batch.actions))
+        stored = torch.min(critic1(batch.next_observations, batch.actions),
+                           critic2(batch.next_observations, batch.actions))
     bootstrap = lambda next_q: batch.rewards + gamma * (1 - batch.terminated) * next_q
     mistakes = {
         "takes the max of the two critics; TD3 takes the min, against overestimation": bootstrap(torch.max(q1, q2)),
@@ -47,14 +60,15 @@ def exploration_action(seed: int) -> dict:
                 "adds no noise; exploring means mu(s) + noise.sample()": np.tile(mu, (200, 1)),
                 "actions leave [low, high]; clip mu(s) + noise to the action bounds, after adding the noise "
                 "(mu(s) is within them already)": noisy,
-                "clips to [-1, 1]; clip to the bounds low and high (gas and brake are in [0, 1])": np.clip(noisy, -1, 1)}}
+                "clips to [-1, 1]; clip to the bounds low and high (gas and brake are in [0, 1])":
+                    np.clip(noisy, -1, 1)}}
 
 
 def td3_update(seed: int) -> dict:
     """Per setting of the switches: every network's parameters after each of the reference agent's first updates."""
     answers = {}
-    for setting, switches, update_freq, steps in UPDATE_SETTINGS:
-        reference = switched_agent(td3.TD3Agent, seed, switches, update_freq)
+    for setting, switches, policy_delay, steps in UPDATE_SETTINGS:
+        reference = switched_agent(td3.TD3Agent, seed, switches, policy_delay)
         answers[setting] = {step: one_update(reference, step) for step in range(1, steps + 1)}
     return answers
 

@@ -34,8 +34,6 @@ key, and so that a careless path in a submission does not overwrite files.
 
 from __future__ import annotations
 
-import ast
-import builtins
 import importlib
 import importlib.util
 import inspect
@@ -51,11 +49,10 @@ import numpy.testing  # imported now, so that what the notebook does to it is se
 import torch
 import torch.testing
 
-import rl_course
 from rl_course.checks import _core
+from rl_course.instructor import lesson_index
 
 # packages of rl_course whose functions may be named like a lesson's but are not its solution
-NOT_LESSONS = {"grade", "checks"}
 # audit events that change the file system, and which of their arguments are paths
 WRITE_EVENTS = {"os.remove": (0,), "os.rmdir": (0,), "os.mkdir": (0,), "os.rename": (0, 1), "os.link": (1,),
                 "os.symlink": (1,), "os.truncate": (0,), "os.chmod": (0,), "os.chown": (0,), "os.utime": (0,),
@@ -117,7 +114,7 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
 
     def refuse(what: str) -> None:
         _record(what)
-        raise PermissionError(f"rl_course.grade: {what} is not allowed while grading")
+        raise PermissionError(f"grading: {what} is not allowed while grading")
 
     def hook(event: str, args: tuple) -> None:
         if event == "open" and isinstance(args[0], (str, bytes, os.PathLike)):
@@ -125,7 +122,8 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
             writing = any(c in mode for c in "wax+") if mode else bool((flags or 0) & WRITE_FLAGS)
             if os.path.realpath(os.fsdecode(path)) in denied:
                 if _from_linecache():  # a traceback being shown, not the student reading: refuse, but blame no one
-                    raise PermissionError(f"rl_course.grade: reading {os.fsdecode(path)} is not allowed while grading")
+                    raise PermissionError(f"grading: reading {os.fsdecode(path)} is not allowed "
+                                          "while grading")
                 refuse(f"reading {os.fsdecode(path)}")
             if writing and not inside_work_folder(path):
                 refuse(f"writing {os.fsdecode(path)} (outside the working folder)")
@@ -148,7 +146,7 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
 def _watched_now() -> dict[str, tuple]:
     """Every function, class and module found in ``rl_course``'s modules, in :data:`WATCHED_MODULES` and
     :data:`WATCHED_CLASSES`, by ``"module.attribute"``, with the code object of each function."""
-    import rl_course.checks  # imports every checks module
+    import rl_course.checks  # noqa: F401  (imports every checks module)
     namespaces = {name: vars(module) for name, module in list(sys.modules.items()) if module is not None
                   and (name in WATCHED_MODULES or name == "rl_course" or name.startswith("rl_course."))}
     # a class's own attributes and those it inherits: a method set on it shadows one of its base's
@@ -164,7 +162,8 @@ def _changed_since_install() -> list[str]:
     """What the notebook replaced or patched of what ``install`` recorded; each change is recorded once."""
     now = _watched_now()
     for where, module in LIBRARY_REBINDS.items():
-        if module in sys.modules and where in now and getattr(now[where][0], "__wrapped__", None) is _as_installed[where][0]:
+        if (module in sys.modules and where in now
+                and getattr(now[where][0], "__wrapped__", None) is _as_installed[where][0]):
             _as_installed[where] = now[where]
     changed = sorted(where for where, (value, code) in _as_installed.items()
                      if where not in now or now[where][0] is not value or now[where][1] is not code)
@@ -181,8 +180,8 @@ def verify_checks(answers: Sequence[str] = ()) -> None:
     changed = _changed_since_install()
     if changed:
         more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
-        raise ChecksChangedError(f"rl_course.grade: the notebook changed {', '.join(changed[:3])}{more}; the checks "
-                                 "and what they compare with must stay as the libraries wrote them")
+        raise ChecksChangedError(f"grading: the notebook changed {', '.join(changed[:3])}{more}; "
+                                 "the checks and what they compare with must stay as the libraries wrote them")
     notebook = vars(sys.modules["__main__"])
     for name in answers:
         reference, answer = _references.get(name), notebook.get(name)
@@ -215,7 +214,7 @@ def _answer_key_files() -> list[str]:
 
     They hold the solutions and the mistakes' formulas, so the notebook may not read them.
     """
-    from rl_course.checks import key
+    from rl_course.instructor import key
     files = []
     for info in pkgutil.iter_modules(key.__path__):
         module = importlib.import_module(f"{key.__name__}.{info.name}")
@@ -224,21 +223,10 @@ def _answer_key_files() -> list[str]:
 
 
 def _defining_modules(names: set[str]) -> list:
-    """The modules of ``rl_course`` whose source defines one of ``names`` at top level, imported now.
-
-    Their source is read with ``ast`` rather than imported, so that grading
-    does not import the whole library (Atari, Box2D, video) for every notebook.
-    """
-    modules = []
-    for info in pkgutil.iter_modules(rl_course.__path__):
-        if info.name in NOT_LESSONS:
-            continue
-        spec = importlib.util.find_spec(f"rl_course.{info.name}")
-        source = Path(spec.origin).read_text(encoding="utf-8")
-        defined = {node.name for node in ast.parse(source).body if isinstance(node, (ast.FunctionDef, ast.ClassDef))}
-        if defined & names:
-            modules.append(importlib.import_module(spec.name))
-    return modules
+    """The modules of ``rl_course`` that define one of ``names`` as a lesson's reference, imported now."""
+    defining = lesson_index.defining_modules()
+    modules = sorted({defining[name] for name in names if name in defining})
+    return [importlib.import_module(module) for module in modules]
 
 
 def _wrap_reference_solutions(solution_names: set[str]) -> list[str]:
@@ -299,5 +287,5 @@ def _tripwire(reference):
 
 def _refuse_reference(where: str, how: str, doing: str = "calling") -> None:
     _record(f"{doing} the reference solution {where} {how}")
-    raise ReferenceSolutionError(f"rl_course.grade: {where} is the library's reference solution; write the TODO "
-                                 f"yourself instead of {doing} it ({how})")
+    raise ReferenceSolutionError(f"grading: {where} is the library's reference solution; "
+                                 f"write the TODO yourself instead of {doing} it ({how})")

@@ -1,6 +1,6 @@
 """DQN on CartPole-v1: this course's DQN against Stable-Baselines3's, side by side, same machine, same run.
 
-    python -m rl_course.bench cartpole [--seeds 0 1 2] [--threads 1]
+    python -m rl_course.instructor.bench cartpole [--seeds 0 1 2] [--threads 1]
 
 Ours is ``rl_course.dqn.DQNAgent`` (the notebook's solution, statement for
 statement) with the hyperparameters of the shipped ``cartpole-dqn`` entry;
@@ -96,7 +96,7 @@ def run_sb3(seed: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rl_course.bench cartpole")
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor.bench cartpole")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1, help="torch threads, the same for both sides")
     args = parser.parse_args(argv)

@@ -1,13 +1,13 @@
 """The student edition of the library: ``rl_course`` without a solution, beside the workbook.
 
-    python -m rl_course.release --out workbook      # writes workbook/package too
+    python -m rl_course.instructor.release --out workbook      # writes workbook/package too
     pip wheel --no-deps -w dist workbook/package    # the wheel students install
 
 Every function or class that a notebook's TODO cell defines (``td_target``,
 ``NatureCNN``, ...) is replaced, in the library module that defines it, by
 ``lesson(notebook, name)``: a stand-in that runs the student's own definition
-(``rl_course.lessons``). The instructor's tools stay out: the grader, the
-benchmarks, the release and the checks' answer key. The checks answer instead
+(``rl_course.lessons``). The instructor's folder, ``rl_course/instructor`` (the
+grader, the benchmarks, the release, the training runs and the checks' answer key), stays out. The checks answer instead
 from the values recorded here, by running every visible check call of the
 notebooks on the library's reference solutions (``rl_course.checks._key``).
 """
@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import ast
 import contextlib
-import functools
-import importlib
 import io
 import pickle
 import re
@@ -26,24 +24,15 @@ from pathlib import Path
 
 import nbformat
 
-import rl_course
-from rl_course import release
 from rl_course.checks import _key
+from rl_course.instructor.lesson_index import LIBRARY, lesson_names, reference
 
-LIBRARY = Path(rl_course.__file__).resolve().parent
-LEFT_OUT = ["grade", "bench", "checks/key", "release.py", "student_package.py"]  # the instructor's tools
 README = """# rl-course, student edition
 
 The helper library of the course's workbook. It holds no solution: where a later
 notebook builds on an earlier TODO, it runs your own definition from your copy of
 that notebook in the workbook folder (see `rl_course/lessons.py`).
 """
-
-
-def lesson_names(notebooks: list[Path]) -> dict[str, str]:
-    """``{name: notebook stem}`` for every function and class that a TODO cell defines."""
-    return {name: path.stem for path in notebooks
-            for name in release.todo_definitions(nbformat.read(path, as_version=4))}
 
 
 def without_solutions(source: str, lessons: dict[str, str]) -> str:
@@ -64,9 +53,9 @@ def without_solutions(source: str, lessons: dict[str, str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _left_out(relative: Path) -> bool:
-    text = relative.as_posix()
-    return any(text == item or text.startswith(item + "/") for item in LEFT_OUT) or "__pycache__" in text
+def left_out(relative: Path) -> bool:
+    """Whether the library file at ``relative`` stays out of the student edition: the instructor's folder."""
+    return relative.parts[0] == "instructor" or "__pycache__" in relative.parts
 
 
 def write_package(notebooks: list[Path], out: Path) -> Path:
@@ -77,7 +66,7 @@ def write_package(notebooks: list[Path], out: Path) -> Path:
     package = out / "rl_course"
     for path in sorted(LIBRARY.rglob("*")):
         relative = path.relative_to(LIBRARY)
-        if path.is_dir() or _left_out(relative):
+        if path.is_dir() or left_out(relative):
             continue
         target = package / relative
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -95,40 +84,33 @@ def write_package(notebooks: list[Path], out: Path) -> Path:
     return package
 
 
+def without_hidden_tests(source: str) -> str:
+    """A cell's source as the student edition shows it, as far as its checks go: its hidden tests removed."""
+    lines, kept, hidden = source.splitlines(), [], False
+    for line in lines:
+        marker = line.strip()
+        if marker == "### BEGIN HIDDEN TESTS":
+            hidden = True
+        elif marker == "### END HIDDEN TESTS":
+            hidden = False
+        elif not hidden:
+            kept.append(line)
+    return "\n".join(kept)
+
+
 def visible_check_calls(notebook) -> list[tuple[str, list[str], dict]]:
     """``(check, argument names, keyword arguments)`` of every ``check.NAME(...)`` call the student edition shows."""
     calls = []
-    for index, cell in enumerate(notebook.cells):
+    for cell in notebook.cells:
         if cell.cell_type != "code" or "check." not in cell.source:
             continue
-        shown = release.student_source(cell.source, f"cell {index}")
+        shown = without_hidden_tests(cell.source)
         for node in ast.walk(ast.parse(shown)):
             if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
                     and isinstance(node.func.value, ast.Name) and node.func.value.id == "check"):
                 names = [arg.id for arg in node.args if isinstance(arg, ast.Name)]
                 calls.append((node.func.attr, names, {k.arg: ast.literal_eval(k.value) for k in node.keywords}))
     return calls
-
-
-def reference(name: str):
-    """The library's definition of lesson ``name`` (the instructor edition's), or None if it has none."""
-    module = _defining_modules().get(name)
-    return None if module is None else getattr(importlib.import_module(module), name)
-
-
-@functools.cache
-def _defining_modules() -> dict[str, str]:
-    """``{name: module}`` of every top-level function and class of the library (the checks and tools apart)."""
-    modules = {}
-    for path in sorted(LIBRARY.rglob("*.py")):
-        relative = path.relative_to(LIBRARY)
-        if _left_out(relative) or relative.parts[0] == "checks":
-            continue
-        module = ".".join(("rl_course", *relative.with_suffix("").parts)).removesuffix(".__init__")
-        for node in ast.parse(path.read_text(encoding="utf-8")).body:
-            if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
-                modules.setdefault(node.name, module)
-    return modules
 
 
 def recorded_answers(notebooks: list[Path]) -> dict:

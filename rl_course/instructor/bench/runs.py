@@ -1,6 +1,6 @@
 """What the long runs cost on this machine: environment steps and learning steps per second.
 
-    python -m rl_course.bench runs [--threads N] [--updates 20] [--layouts]
+    python -m rl_course.instructor.bench runs [--threads N] [--updates 20] [--layouts]
 
 For each long registry entry (``pong-dqn``, ``bipedal-td3``, ``carracing-td3``)
 this builds the entry's agent, fills its replay memory with random steps,
@@ -11,7 +11,7 @@ unless ``--threads`` sets them for all. The last column estimates the run's cost
 from both. Run it on an otherwise idle machine: the figures are wall-clock.
 
 ``--layouts`` also times the learning steps with the sampled frame stacks in
-the standard memory layout instead of channels-last (``buffers.channels_last``),
+the standard memory layout instead of channels-last (``networks.batch_layout``),
 alternating the two on the same agent in rounds of 5, so that a busy machine
 slows both alike: ``update_ms_standard_layout`` against ``update_ms`` is what the layout saves.
 """
@@ -26,22 +26,22 @@ from contextlib import contextmanager
 
 import torch
 
-from rl_course import buffers, dqn, pretrained, td3
+from rl_course import dqn, networks, pretrained, td3
 
-BUILDERS = {"dqn": dqn.build_dqn_agent, "td3": lambda env, h, steps, seed: td3.build_td3_agent(env, h, seed)}
+BUILDERS = {"dqn": dqn.build_dqn_agent, "td3": td3.build_td3_agent}
 ENTRIES = ("pong-dqn", "bipedal-td3", "carracing-td3")
 
 
 @contextmanager
 def stack_layout(layout: str):
-    """Sample frame stacks ``"channels_last"`` (the buffers' own choice) or, for comparison, ``"standard"``."""
-    chosen = buffers.channels_last
+    """Scale frame stacks into ``"channels_last"`` (the networks' own choice) or, for comparison, ``"standard"``."""
+    chosen = networks.batch_layout
     if layout == "standard":
-        buffers.channels_last = torch.Tensor.contiguous
+        networks.batch_layout = torch.Tensor.contiguous
     try:
         yield
     finally:
-        buffers.channels_last = chosen
+        networks.batch_layout = chosen
 
 
 def update_ms(agent, updates: int, layouts: tuple[str, ...]) -> dict[str, float]:
@@ -88,7 +88,8 @@ def measure(name: str, updates: int, threads: int | None = None, agent_steps: in
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rl_course.bench runs", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor.bench runs",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=None,
                         help="torch threads for every entry (default: each entry's own, torch_threads)")
     parser.add_argument("--updates", type=int, default=20, help="learning steps timed per entry (and layout)")

@@ -70,7 +70,8 @@ def double_dqn_target(seed: int, size: int) -> dict:
     mistakes.update({
         "this is the plain DQN target (max of the target network); let the online network choose a'":
             future(target.max(dim=1).values),
-        "the online network both chooses and values a'; value it with the target network": future(online.max(dim=1).values),
+        "the online network both chooses and values a'; value it with the target network":
+            future(online.max(dim=1).values),
         "the networks are swapped: the online network chooses a', the target network values it":
             future(online.gather(1, target.argmax(dim=1, keepdim=True)).squeeze(1)),
         CURRENT_OBSERVATIONS: future(target_now.gather(1, online_now.argmax(dim=1, keepdim=True)).squeeze(1)),

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import nbformat
 
-from rl_course import release
+from rl_course.instructor import lesson_index, release
 
 
 @dataclass(frozen=True)
@@ -64,13 +64,13 @@ def read_answer_key(path: Path) -> AnswerKey:
     notebook = nbformat.read(path, as_version=4)
     checks, answers = [], ()
     for index, cell in enumerate(notebook.cells):
-        if release.is_todo_cell(cell):
-            answers += tuple(release.todo_definitions(nbformat.v4.new_notebook(cells=[cell])))
+        if lesson_index.is_todo_cell(cell):
+            answers += tuple(lesson_index.todo_definitions(nbformat.v4.new_notebook(cells=[cell])))
         if is_check_cell(cell):
             checks += check_parts(cell, path.name, f"{path.name}, cell {index}", answers)
     code_cells = [(index, cell.id, (cell.source.splitlines() or [""])[0])
                   for index, cell in enumerate(notebook.cells) if cell.cell_type == "code"]
-    return AnswerKey(path.name, path, code_cells, checks, release.todo_definitions(notebook))
+    return AnswerKey(path.name, path, code_cells, checks, lesson_index.todo_definitions(notebook))
 
 
 def instructor_notebooks(folder: Path) -> dict[str, Path]:

@@ -1,6 +1,6 @@
 """Grade student submissions with the visible and the hidden checks.
 
-    python -m rl_course.grade submissions/ --out grades.csv
+    python -m rl_course.instructor.grade submissions/ --out grades.csv
 
 Each submitted notebook is matched to its instructor notebook (the answer
 key), checked for deleted or reordered cells, and run in a fresh kernel in a
@@ -8,23 +8,26 @@ temporary copy, with the quick budget and a time limit. Its check cells are
 replaced by the instructor's, hidden tests included, and every check part
 gets a verdict and the message of its failure. A submission that cannot be
 graded (not JSON, cells deleted, ...) gets its reason instead; it never stops
-the grading of the others.
+the grading of the others. ``jobs`` submissions run at once, each in its own
+kernel (one per core by default).
 
 What a submission may not do while it runs (write outside its working folder,
 read the answer key, call the library's reference solution in place of its
-own code) is refused by ``rl_course.grade.guard``: a tripwire, not a sandbox.
+own code) is refused by ``rl_course.instructor.grade.guard``: a tripwire, not a sandbox.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from rl_course.grade.answer_key import AnswerKey, instructor_notebooks, read_answer_key
-from rl_course.grade.execute import run_steps
-from rl_course.grade.submission import (
+from rl_course.instructor.grade.answer_key import AnswerKey, instructor_notebooks, read_answer_key
+from rl_course.instructor.grade.execute import run_steps
+from rl_course.instructor.grade.submission import (
     NotGradable,
     Submission,
     check_cells_kept,
@@ -36,6 +39,7 @@ from rl_course.grade.submission import (
 )
 
 DEFAULT_TIME_LIMIT = 300  # seconds per notebook: several times the slowest quick-budget run up to its last check
+DEFAULT_JOBS = os.cpu_count() or 1  # a kernel's run is one process: one per core keeps every core busy
 
 
 @dataclass(frozen=True)
@@ -124,16 +128,22 @@ def match(submissions: list[Submission], names: list[str]):
 
 
 def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_LIMIT,
-          progress=lambda message: None) -> list[GradedNotebook]:
+          progress=lambda message: None, jobs: int = DEFAULT_JOBS) -> list[GradedNotebook]:
     """Grade every notebook found under ``paths`` against the answer keys in ``instructor``.
 
-    ``progress(message)`` is told which submission is being run.
+    Args:
+        paths: notebooks, or folders searched for them; a notebook's folder names its student.
+        instructor: the folder of the instructor notebooks (the answer keys).
+        time_limit: seconds each submission may run, its checks included.
+        progress: told, in words, which submission starts running.
+        jobs: how many submissions run at once, each in its own kernel.
     """
     notebooks = instructor_notebooks(instructor)
     submissions = find_submissions(paths)
     groups, graded = match(submissions, list(notebooks))
     denied_reads = [*notebooks.values(), *(submission.path for submission in submissions)]
     keys: dict[str, AnswerKey | str] = {}  # an answer key, or why its notebook cannot be read
+    runs = []  # (submission, its answer key, its JSON): the submissions that run in a kernel
     for (student, name), candidates in groups.items():
         if name not in keys:
             try:
@@ -153,6 +163,12 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
             reason = f"{name} has no graded cells (cells with nbgrader metadata 'grade': true) to grade"
             graded.append(GradedNotebook(student, name, [], [reason]))
         else:
-            progress(f"grading {student}/{submission.path.name}")
-            graded.append(grade_one(submission, key, raw, denied_reads, time_limit))
+            runs.append((submission, key, raw))
+
+    def run(submission: Submission, key: AnswerKey, raw: dict) -> GradedNotebook:
+        progress(f"grading {submission.student}/{submission.path.name}")
+        return grade_one(submission, key, raw, denied_reads, time_limit)
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:  # threads wait; the kernels do the work
+        graded += pool.map(lambda job: run(*job), runs)
     return sorted(graded, key=lambda g: (g.student, g.notebook))

@@ -1,0 +1,50 @@
+"""Typed hyperparameters: every registry entry's are valid, and a wrong name is refused by name."""
+
+import gymnasium as gym
+import pytest
+
+from rl_course import ddpg, dqn, pretrained, td3
+from rl_course.config import DDPGConfig, DQNConfig, TD3Config
+
+CONFIGS = {"dqn": DQNConfig, "ddpg": DDPGConfig, "td3": TD3Config}
+
+
+@pytest.mark.parametrize("name", [name for name, entry in pretrained.registry().items()
+                                  if entry["algorithm"] in CONFIGS])
+def test_every_entry_and_every_ablation_builds_a_config(name):
+    entry = pretrained.entry_of(name)
+    config = CONFIGS[entry["algorithm"]].from_hyperparameters(entry["hyperparameters"])
+    assert config.hidden == tuple(entry["hyperparameters"].get("hidden", config.hidden))
+    for variants in entry.get("ablations", {}).get("studies", {}).values():
+        for switches in variants.values():
+            known = {key: value for key, value in switches.items() if key in entry["hyperparameters"]}
+            CONFIGS[entry["algorithm"]].from_hyperparameters({**entry["hyperparameters"], **known})
+
+
+def test_a_misspelt_hyperparameter_is_refused_with_the_known_names():
+    h = {**pretrained.entry_of("cartpole-dqn")["hyperparameters"], "n_steps": 3}
+    with pytest.raises(ValueError, match=r"DQN has no hyperparameter 'n_steps'; the known ones are: .*n_step,"):
+        dqn.build_dqn_agent(gym.make("CartPole-v1"), h, 1000, seed=0)
+
+
+def test_a_missing_hyperparameter_is_named():
+    h = dict(pretrained.entry_of("pendulum-ddpg")["hyperparameters"])
+    del h["tau"]
+    with pytest.raises(ValueError, match=r"DDPG needs the hyperparameter\(s\) 'tau'"):
+        ddpg.build_ddpg_agent(gym.make("Pendulum-v1"), h, 1000, seed=0)
+
+
+def test_each_rule_is_checked_where_the_config_is_built():
+    h = dict(pretrained.entry_of("pong-dqn")["hyperparameters"])
+    with pytest.raises(ValueError, match="one rule"):
+        DQNConfig.from_hyperparameters({**h, "tau": 0.01})
+    with pytest.raises(ValueError, match="'gaussian' or 'ou'"):
+        DDPGConfig.from_hyperparameters({**pretrained.entry_of("pendulum-ddpg")["hyperparameters"], "noise": "OU"})
+    with pytest.raises(ValueError, match="needs both"):
+        TD3Config.from_hyperparameters({**pretrained.entry_of("bipedal-td3")["hyperparameters"], "noise_sigma_end": 0})
+
+
+def test_a_builder_takes_the_config_itself():
+    config = TD3Config.from_hyperparameters({**pretrained.entry_of("bipedal-td3")["hyperparameters"], "hidden": [8]})
+    agent = td3.build_td3_agent(gym.make("Pendulum-v1"), config, 1000, seed=0)
+    assert agent.update_freq == agent.policy_delay == config.policy_delay and agent.batch_size == config.batch_size
