@@ -15,6 +15,7 @@ import ast
 import copy
 import csv
 import functools
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -29,7 +30,7 @@ from rl_course.instructor.grade import __main__ as grade_command
 from rl_course.instructor.grade import answer_key, grade, guard, report
 from rl_course.instructor.grade.execute import NOT_IMPLEMENTED
 from rl_course.instructor.key import qlearning as qlearning_key
-from tests.conftest import ROOT, read
+from tests.conftest import ROOT, WORKBOOK, read
 
 ANSWER_KEY_FILE = Path(qlearning_key.__file__).resolve()  # the formulas of notebook 01's checks
 TIME_LIMIT = 5  # seconds: the tiny lesson's cells take a fraction of that; the endless loop costs all of it
@@ -291,6 +292,54 @@ def test_the_summary_shows_each_student_and_each_check(tiny_class):
     assert printed.rstrip().endswith("grades.csv")
 
 
+def test_a_machine_where_matplotlib_never_ran_blames_no_submission(tmp_path, monkeypatch):
+    # the first import of matplotlib writes its folder and runs fc-list: outside a kernel's working folder
+    monkeypatch.setenv("MPLCONFIGDIR", str(tmp_path / "matplotlib never ran here"))
+    instructor, lesson = tmp_path / "instructor", tiny_lesson()
+    write(lesson, instructor / "lesson.ipynb")
+    plotting = answered(lesson, "lesson.ipynb")
+    plotting.cells.insert(1, new_code_cell("import matplotlib.pyplot as plt\nplt.plot([0, 1])"))
+    write(plotting, tmp_path / "class" / "plotter" / "lesson.ipynb")
+    [graded] = grade([tmp_path / "class"], instructor, time_limit=60)
+    assert graded.notes == [] and all(g.passed for g in graded.grades)
+
+
+def question_lesson():
+    """An instructor notebook with two questions to grade by hand, and no check."""
+    def answer_cell(grade_id, points, model_answer):
+        return new_markdown_cell(f"<!-- BEGIN ANSWER -->\n{model_answer}\n<!-- END ANSWER -->", metadata={
+            "nbgrader": {"grade": True, "solution": True, "locked": False, "points": points, "grade_id": grade_id}})
+    return new_notebook(cells=[new_markdown_cell("**Question 1 (easy).** Why explore?"),
+                               answer_cell("question_1", 1, "To find better actions."),
+                               new_markdown_cell("**Question 2 (hard).** Why a target network?"),
+                               answer_cell("question_2", 2, "A fixed target for a while.")])
+
+
+def test_answers_to_questions_are_listed_to_grade_by_hand(tmp_path, capsys):
+    lesson = question_lesson()
+    write(lesson, tmp_path / "instructor" / "lesson.ipynb")
+    written = release.student_notebook(lesson, "lesson.ipynb")
+    write(written, tmp_path / "class" / "blank" / "lesson.ipynb")
+    written.cells[1].source = "It finds the actions that greed\nwould never try."
+    write(written, tmp_path / "class" / "curious" / "lesson.ipynb")
+    out = tmp_path / "grades.csv"
+    assert grade_command.main([str(tmp_path / "class"), "--instructor", str(tmp_path / "instructor"),
+                               "--out", str(out)]) is None
+    with open(out, newline="", encoding="utf-8") as file:
+        table = list(csv.reader(file))[1:]
+    assert table == [
+        ["blank", "lesson.ipynb", "question_1", "by hand", "no answer", "", "1", ""],
+        ["blank", "lesson.ipynb", "question_2", "by hand", "no answer", "", "2", ""],
+        ["blank", "", "total", "", "", "0", "0", "2 answers (3 points) to grade by hand"],
+        ["curious", "lesson.ipynb", "question_1", "by hand", "to grade", "", "1",
+         "It finds the actions that greed\nwould never try."],
+        ["curious", "lesson.ipynb", "question_2", "by hand", "no answer", "", "2", ""],
+        ["curious", "", "total", "", "", "0", "0", "2 answers (3 points) to grade by hand"]]
+    printed = capsys.readouterr().out
+    assert "lesson.ipynb  question_1  by hand  1/2 answered" in printed
+    assert "curious  0/0    lesson.ipynb 0/0  2 answers (3 points) to grade by hand" in printed
+
+
 # ----------------------------------------------------------------- notebook 01, through the Python API
 MISTAKES_01 = [  # one per TODO; the first passes the visible check and only the hidden one catches it
     ("    best_actions = np.flatnonzero(q_values == q_values.max())\n",
@@ -348,8 +397,10 @@ def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
             worth = points.get(name, "1")
             expected.append((student, "01_qlearning.ipynb", name, part, "yes" if message is None else "no",
                              worth if message is None else "0", worth, message or ""))
+        for question, most in (("question_1", "2"), ("question_2", "3"), ("question_3", "2"), ("question_4", "1")):
+            expected.append((student, "01_qlearning.ipynb", question, "by hand", "no answer", "", most, ""))
         total = {"correct": "14", "mistakes": "1"}[student]
-        expected.append((student, "", "total", "", "", total, "14", ""))
+        expected.append((student, "", "total", "", "", total, "14", "4 answers (8 points) to grade by hand"))
     assert report.rows(graded_01) == expected
 
 
@@ -376,6 +427,29 @@ def test_every_todo_has_a_graded_check_with_hidden_tests(stem):
     for index in todo_cells:  # the check of a TODO is the next code cell
         following = next(cell for cell in notebook.cells[index + 1:] if cell.cell_type == "code")
         assert answer_key.is_check_cell(following), f"{stem}: cell {index}'s check cell has no nbgrader grade"
+
+
+QUESTION = re.compile(r"\*\*Question (\d+) · (easy|medium|hard) \((\d+) points?\)\.\*\* \S")
+
+
+@pytest.mark.parametrize("stem", GRADED_NOTEBOOKS)
+def test_every_notebook_closes_with_questions_graded_by_hand(stem):
+    notebook = read(ROOT / "notebooks" / f"{stem}.ipynb")
+    workbook = {cell.id: cell for cell in read(WORKBOOK / f"{stem}.ipynb").cells}
+    key = answer_key.read_answer_key(ROOT / "notebooks" / f"{stem}.ipynb")
+    assert len(key.questions) >= 3, f"{stem}: {len(key.questions)} questions"
+    labels = []
+    for number, question in enumerate(key.questions, 1):
+        index = next(i for i, cell in enumerate(notebook.cells) if cell.id == question.cell_id)
+        asked = QUESTION.match(notebook.cells[index - 1].source)
+        assert asked, f"{stem}: the cell above answer cell {index} asks no labelled question"
+        assert int(asked[1]) == number
+        assert float(asked[3]) == question.points == {"easy": 1, "medium": 2, "hard": 3}[asked[2]]
+        labels.append(asked[2])
+        [(first, last)] = release.regions(notebook.cells[index].source, "ANSWER", stem)
+        assert last - first > 1, f"{stem}: question {number} has no model answer"
+        assert workbook[question.cell_id].source == release.ANSWER_STUB
+    assert {"easy", "hard"} <= set(labels), f"{stem}: {labels}"
 
 
 def test_check_cell_points_are_shared_by_its_visible_and_hidden_parts():

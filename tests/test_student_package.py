@@ -11,6 +11,7 @@ import nbformat
 import pytest
 
 from rl_course.instructor import lesson_index, release, student_package
+from rl_course.instructor.grade.kernel import IOPUB_SECONDS
 from tests.conftest import NOTEBOOKS, WORKBOOK, read
 from tests.test_workbook import restore
 
@@ -129,7 +130,7 @@ def test_a_solved_notebook_that_builds_on_earlier_ones_runs_on_the_student_editi
     notebook.cells = notebook.cells[:next(index for index, cell in enumerate(notebook.cells)
                                           if last_cell in cell.source) + 1]
     notebook.cells.insert(0, nbformat.v4.new_code_cell("import rl_course\nprint(rl_course.__file__)"))
-    NotebookClient(notebook, timeout=600, kernel_name="python3",
+    NotebookClient(notebook, timeout=600, kernel_name="python3", iopub_timeout=IOPUB_SECONDS,
                    resources={"metadata": {"path": str(solved_workbook)}}).execute()
     printed = "".join(output.get("text", "") for cell in notebook.cells if cell.cell_type == "code"
                       for output in cell.outputs)

@@ -8,6 +8,7 @@ from nbclient import NotebookClient
 from nbclient.exceptions import CellExecutionError
 
 from rl_course.instructor import release
+from rl_course.instructor.grade.kernel import IOPUB_SECONDS
 from tests.conftest import ROOT, WORKBOOK, read
 
 
@@ -89,7 +90,7 @@ def test_workbook_runs_until_the_first_todo_and_stops_there(instructor_notebook,
     first_todo = next(i for i, c in enumerate(student.cells) if release.TODO_STUB in c.source)
     first_check = next(i for i, c in enumerate(student.cells) if i > first_todo and c.cell_type == "code")
     student.cells = student.cells[:first_check + 1]
-    client = NotebookClient(student, timeout=300, kernel_name="python3",
+    client = NotebookClient(student, timeout=300, kernel_name="python3", iopub_timeout=IOPUB_SECONDS,
                             resources={"metadata": {"path": str(ROOT / "workbook")}})
     with pytest.raises(CellExecutionError) as error:
         client.execute()

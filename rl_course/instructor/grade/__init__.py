@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rl_course.instructor.grade.answer_key import AnswerKey, instructor_notebooks, read_answer_key
-from rl_course.instructor.grade.execute import run_steps
+from rl_course.instructor.grade.execute import prepare_user_caches, run_steps
 from rl_course.instructor.grade.submission import (
     NotGradable,
     Submission,
@@ -37,6 +37,7 @@ from rl_course.instructor.grade.submission import (
     read_notebook,
     steps_to_run,
 )
+from rl_course.instructor.release import ANSWER_STUB
 
 DEFAULT_TIME_LIMIT = 300  # seconds per notebook: several times the slowest quick-budget run up to its last check
 DEFAULT_JOBS = os.cpu_count() or 1  # a kernel's run is one process: one per core keeps every core busy
@@ -56,14 +57,25 @@ class Grade:
     message: str  # why it failed ("" when it passed)
 
 
+@dataclass(frozen=True)
+class Answer:
+    """One student's answer to a question, for the instructor to grade by hand."""
+
+    question: str  # the answer cell's grade_id
+    max_points: float
+    text: str  # what the student wrote; "" when the cell still holds the workbook's placeholder or is gone
+
+
 @dataclass
 class GradedNotebook:
-    """All grades of one student on one notebook, and the problems of the notebook as a whole."""
+    """All grades of one student on one notebook, the answers to grade by hand, and the problems of the
+    notebook as a whole. ``points`` and ``max_points`` count the checks only."""
 
     student: str
     notebook: str  # the instructor notebook's name, or the submitted file's when none matches
     grades: list[Grade] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    answers: list[Answer] = field(default_factory=list)
 
     @property
     def points(self) -> float:
@@ -81,8 +93,28 @@ def not_graded(student: str, key: AnswerKey, reason: str) -> GradedNotebook:
     return GradedNotebook(student, key.name, grades, [reason])
 
 
+def written_answers(raw: dict, key: AnswerKey) -> list[Answer]:
+    """The submission's answer to each of ``key``'s questions, found by cell id."""
+    sources = {cell.get("id"): cell.get("source", "") for cell in raw["cells"] if cell.get("cell_type") == "markdown"}
+    answers = []
+    for question in key.questions:
+        source = sources.get(question.cell_id, "")
+        text = "".join(source) if isinstance(source, list) else str(source)
+        answers.append(Answer(question.name, question.points, "" if text.strip() == ANSWER_STUB else text.strip()))
+    return answers
+
+
 def grade_one(submission: Submission, key: AnswerKey, raw: dict, denied_reads: list[Path],
               time_limit: float) -> GradedNotebook:
+    """Run one matched submission, grade each of its checks, and collect its answers to the questions."""
+    graded = (run_checks(submission, key, raw, denied_reads, time_limit) if key.checks
+              else GradedNotebook(submission.student, key.name))
+    graded.answers = written_answers(raw, key)
+    return graded
+
+
+def run_checks(submission: Submission, key: AnswerKey, raw: dict, denied_reads: list[Path],
+               time_limit: float) -> GradedNotebook:
     """Run one matched submission and grade each of its checks."""
     try:
         check_cells_kept(raw, key)
@@ -159,7 +191,7 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
             graded.append(not_graded(student, key, f"{len(candidates)} submissions answer {name} ({files}); keep one"))
         elif unreadable:
             graded.append(not_graded(student, key, unreadable))
-        elif not key.checks:
+        elif not key.checks and not key.questions:
             reason = f"{name} has no graded cells (cells with nbgrader metadata 'grade': true) to grade"
             graded.append(GradedNotebook(student, name, [], [reason]))
         else:
@@ -169,6 +201,8 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
         progress(f"grading {submission.student}/{submission.path.name}")
         return grade_one(submission, key, raw, denied_reads, time_limit)
 
+    if runs:
+        prepare_user_caches()
     with ThreadPoolExecutor(max_workers=jobs) as pool:  # threads wait; the kernels do the work
         graded += pool.map(lambda job: run(*job), runs)
     return sorted(graded, key=lambda g: (g.student, g.notebook))

@@ -6,11 +6,16 @@ visible part (what the student edition shows) and its hidden part (the
 ``### BEGIN HIDDEN TESTS`` regions, run after the visible part). nbgrader
 gives a cell's points only when the whole cell passes; here a student whose
 solution passes the visible check but not the hidden one gets half.
+
+A question's answer cell is a markdown cell whose nbgrader metadata says
+``"grade": true`` and ``"solution": true`` (nbgrader's "manually graded
+answer"): its model answer is for the instructor, and the grader lists each
+student's answer to it, to be graded by hand.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import nbformat
@@ -32,6 +37,15 @@ class Check:
 
 
 @dataclass(frozen=True)
+class Question:
+    """A question answered in a markdown cell, graded by hand."""
+
+    name: str  # the answer cell's nbgrader grade_id, "question_1"
+    cell_id: str  # the id of the answer cell (the same in the instructor notebook and the student edition)
+    points: float
+
+
+@dataclass(frozen=True)
 class AnswerKey:
     """What grading needs from one instructor notebook."""
 
@@ -40,11 +54,17 @@ class AnswerKey:
     code_cells: list[tuple[int, str, str]]  # (index, cell id, first line) of every code cell, in order
     checks: list[Check]  # in notebook order, visible part before hidden part
     solution_names: list[str]  # the functions and classes the TODO cells define ("epsilon_greedy", ...)
+    questions: list[Question] = field(default_factory=list)  # in notebook order
 
 
 def is_check_cell(cell) -> bool:
     grading = cell.get("metadata", {}).get("nbgrader", {})
     return cell.cell_type == "code" and grading.get("grade", False) and not grading.get("solution", False)
+
+
+def is_answer_cell(cell) -> bool:
+    grading = cell.get("metadata", {}).get("nbgrader", {})
+    return cell.cell_type == "markdown" and grading.get("grade", False) and grading.get("solution", False)
 
 
 def check_parts(cell, notebook: str, where: str, answers: tuple[str, ...] = ()) -> list[Check]:
@@ -70,7 +90,10 @@ def read_answer_key(path: Path) -> AnswerKey:
             checks += check_parts(cell, path.name, f"{path.name}, cell {index}", answers)
     code_cells = [(index, cell.id, (cell.source.splitlines() or [""])[0])
                   for index, cell in enumerate(notebook.cells) if cell.cell_type == "code"]
-    return AnswerKey(path.name, path, code_cells, checks, lesson_index.todo_definitions(notebook))
+    questions = [Question(cell.metadata["nbgrader"].get("grade_id", cell.id), cell.id,
+                          float(cell.metadata["nbgrader"].get("points", 0)))
+                 for cell in notebook.cells if is_answer_cell(cell)]
+    return AnswerKey(path.name, path, code_cells, checks, lesson_index.todo_definitions(notebook), questions)
 
 
 def instructor_notebooks(folder: Path) -> dict[str, Path]:

@@ -11,25 +11,22 @@ remaining checks are "not run".
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
+import subprocess
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from time import monotonic
 
-import nbformat
-from nbclient import NotebookClient
-from nbclient.exceptions import DeadKernelError
-
 from rl_course.instructor.grade.answer_key import Check
+from rl_course.instructor.grade.kernel import Kernel
 from rl_course.instructor.grade.submission import Step
 
 GUARD_SECONDS = 120  # the guard imports the library (torch): not the student's time
 REPORT_SECONDS = 15
 ANSI_ESCAPES = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 NOT_IMPLEMENTED = "not implemented: the TODO still raises NotImplementedError"
-TIMED_OUT = "grading: time limit"  # the error name of a cell stopped by the time limit
 
 
 @dataclass
@@ -61,6 +58,17 @@ def kernel_environment(work_folder: Path) -> dict[str, str]:
             "PYTHONDONTWRITEBYTECODE": "1"}  # a .pyc written next to the library would be a write outside
 
 
+def prepare_user_caches() -> None:
+    """Build, outside any guard, what libraries write to the user's folders the first time they run.
+
+    matplotlib makes its configuration folder and runs ``fc-list`` to build its font cache the first time
+    it is imported on a machine (or with a new ``MPLCONFIGDIR``). In a grading kernel the guard refuses
+    both (a write outside the working folder, a program), and each submission would be blamed for it. A
+    separate process with the kernels' environment builds them, as the kernels would find them.
+    """
+    subprocess.run([sys.executable, "-c", "import matplotlib.font_manager"], check=True, env=os.environ)
+
+
 def guard_source(work_folder: Path, denied_reads: list[Path], solution_names: list[str]) -> str:
     return ("from rl_course.instructor.grade import guard as _rl_course_guard\n"
             f"_rl_course_guard.install({str(work_folder)!r}, {[str(p) for p in denied_reads]!r}, {solution_names!r})")
@@ -70,39 +78,27 @@ def run_steps(steps: list[Step], work_folder: Path, denied_reads: list[Path], so
               time_limit: float) -> Outcome:
     """Execute ``steps`` in a fresh kernel started in ``work_folder``; ``time_limit`` (seconds) bounds
     the student's cells and checks together."""
-    cells = [nbformat.v4.new_code_cell(guard_source(work_folder, denied_reads, solution_names)),
-             *(step.cell for step in steps),
-             nbformat.v4.new_code_cell("print(_rl_course_guard.report())")]
-    replies = []
-    # on a timeout nbclient interrupts the kernel and records this error as the cell's reply
-    client = NotebookClient(nbformat.v4.new_notebook(cells=cells), kernel_name="python3", allow_errors=True,
-                            interrupt_on_timeout=True,
-                            error_on_timeout={"ename": TIMED_OUT, "evalue": "", "traceback": []},
-                            on_cell_executed=lambda execute_reply, **_: replies.append(execute_reply["content"]),
-                            shutdown_kernel="immediate", resources={"metadata": {"path": str(work_folder)}})
     outcome = Outcome()
-    with client.setup_kernel(env=kernel_environment(work_folder)):
-        client.timeout = GUARD_SECONDS
-        client.execute_cell(cells[0], 0)
-        problem = failure_message(cells[0].outputs)
+    with Kernel(work_folder, kernel_environment(work_folder), GUARD_SECONDS) as kernel:
+        problem = failure_message(kernel.run(guard_source(work_folder, denied_reads, solution_names),
+                                             GUARD_SECONDS).outputs)
         if problem:
             raise RuntimeError(f"the grading guard failed to start: {problem}")
         deadline = monotonic() + time_limit
         for index, step in enumerate(steps, 1):
-            client.timeout = max(1, math.ceil(deadline - monotonic()))
-            try:
-                client.execute_cell(step.cell, index)
-            except DeadKernelError:
+            run = kernel.run(step.cell.source, max(1.0, deadline - monotonic()))
+            if run.ended == "dead kernel":
                 stop(outcome, steps, index, f"the kernel died in {step.label} (a crash, os._exit, or out of memory)")
                 return outcome  # and with it the guard's record
-            if replies[-1].get("ename") == TIMED_OUT:
+            if run.ended == "time limit":
+                kernel.interrupt()
                 stop(outcome, steps, index, f"the time limit of {time_limit:g} s was reached in {step.label} "
                                             "(an endless loop?)")
                 break
             if step.check:
-                message = failure_message(step.cell.outputs)
+                message = failure_message(run.outputs)
                 outcome.verdicts[step.check] = (message is None, message or "")
-        outcome.notes += refusals(client, cells[-1], len(cells) - 1, replies)
+        outcome.notes += refusals(kernel)
     return outcome
 
 
@@ -116,16 +112,14 @@ def stop(outcome: Outcome, steps: list[Step], index: int, why: str) -> None:
             outcome.verdicts[later.check] = (False, f"not run: {why}")
 
 
-def refusals(client: NotebookClient, report_cell, index: int, replies: list[dict]) -> list[str]:
+def refusals(kernel: Kernel) -> list[str]:
     """What the guard refused, in words; nothing when the kernel no longer answers."""
-    client.timeout = REPORT_SECONDS
-    try:
-        client.execute_cell(report_cell, index)
-    except DeadKernelError:
+    run = kernel.run("print(_rl_course_guard.report())", REPORT_SECONDS)
+    if run.ended == "dead kernel":
         return []
-    if replies[-1].get("ename") == TIMED_OUT:
+    if run.ended == "time limit":
         return ["the kernel did not stop after the time limit, so what the guard refused is not known"]
-    text = "".join(output.get("text", "") for output in report_cell.outputs if output.get("output_type") == "stream")
+    text = "".join(output.get("text", "") for output in run.outputs if output["output_type"] == "stream")
     try:
         return [f"refused: {what}" for what in json.loads(text.strip().splitlines()[-1])]
     except (ValueError, IndexError):

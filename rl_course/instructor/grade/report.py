@@ -1,5 +1,6 @@
-"""The grade table: a CSV with one row per student and check part plus a total per student,
-and the summaries printed per student and per check."""
+"""The grade table: a CSV with one row per student and check part, one per answer to grade by hand
+(its points left empty for the instructor, its text in the message), and a total per student; and
+the summaries printed per student and per check."""
 
 from __future__ import annotations
 
@@ -18,19 +19,33 @@ def _number(value: float) -> str:
     return f"{value:g}"
 
 
+def by_hand(notebooks: list[GradedNotebook]) -> str:
+    """The phrase "3 answers (3 points) to grade by hand", or "" when there are none."""
+    answers = [answer for notebook in notebooks for answer in notebook.answers]
+    if not answers:
+        return ""
+    return (f"{len(answers)} answer{'s' if len(answers) > 1 else ''} "
+            f"({_number(sum(a.max_points for a in answers))} points) to grade by hand")
+
+
 def rows(graded: list[GradedNotebook]) -> list[tuple[str, ...]]:
-    """The CSV rows (without header): each check part, a row for a notebook with no checks to
-    grade, and per student a ``total`` row whose message lists the notebooks' problems."""
+    """The CSV rows (without header): each check part, each answer to grade by hand, a row for a
+    notebook with nothing to grade, and per student a ``total`` row (of the checks) whose message lists
+    the notebooks' problems and the answers left to grade by hand."""
     table = []
     for student, notebooks in groupby(sorted(graded, key=lambda g: (g.student, g.notebook)), key=lambda g: g.student):
         notebooks = list(notebooks)
         for notebook in notebooks:
-            if not notebook.grades:
+            if not notebook.grades and not notebook.answers:
                 table.append((student, notebook.notebook, "", "", "no", "0", "0", "; ".join(notebook.notes)))
             for grade in notebook.grades:
                 table.append((student, grade.notebook, grade.check, grade.part, "yes" if grade.passed else "no",
                               _number(grade.points), _number(grade.max_points), grade.message))
-        notes = "; ".join(f"{notebook.notebook}: {note}" for notebook in notebooks for note in notebook.notes)
+            for answer in notebook.answers:
+                table.append((student, notebook.notebook, answer.question, "by hand",
+                              "to grade" if answer.text else "no answer", "", _number(answer.max_points), answer.text))
+        notes = "; ".join([*(f"{notebook.notebook}: {note}" for notebook in notebooks for note in notebook.notes),
+                           *filter(None, [by_hand(notebooks)])])
         table.append((student, "", "total", "", "", _number(sum(n.points for n in notebooks)),
                       _number(sum(n.max_points for n in notebooks)), notes))
     return table
@@ -58,14 +73,15 @@ def _shorten(text: str, width: int = 70) -> str:
 
 
 def summary(graded: list[GradedNotebook]) -> str:
-    """Two plain-text tables: points per student and notebook, and how many students passed each check."""
+    """Two plain-text tables: points per student and notebook (the checks'; the answers to grade by hand
+    beside them), and how many students passed each check or answered each question."""
     per_student = []
     for student, notebooks in groupby(sorted(graded, key=lambda g: (g.student, g.notebook)), key=lambda g: g.student):
         notebooks = list(notebooks)
         scores = ", ".join(f"{n.notebook} {_number(n.points)}/{_number(n.max_points)}" for n in notebooks)
         total = f"{_number(sum(n.points for n in notebooks))}/{_number(sum(n.max_points for n in notebooks))}"
         problems = "; ".join(note for n in notebooks for note in n.notes)
-        per_student.append((student, total, scores, _shorten(problems)))
+        per_student.append((student, total, scores, by_hand(notebooks), _shorten(problems)))
     by_check: dict[tuple[str, str, str], list] = {}  # in the notebooks' order, as the grades come
     for notebook in sorted(graded, key=lambda g: g.notebook):
         for grade in notebook.grades:
@@ -75,5 +91,14 @@ def summary(graded: list[GradedNotebook]) -> str:
         failures = Counter(grade.message for grade in group if not grade.passed)
         common = failures.most_common(1)[0][0] if failures else ""
         per_check.append((notebook, check, part, f"{sum(g.passed for g in group)}/{len(group)}", _shorten(common)))
-    return "\n\n".join([_table(("student", "total", "per notebook", "problems"), per_student),
+    answered: dict[tuple[str, str], list] = {}
+    for notebook in sorted(graded, key=lambda g: g.notebook):
+        for answer in notebook.answers:
+            answered.setdefault((notebook.notebook, answer.question), []).append(answer)
+    per_check += [(notebook, question, "by hand", f"{sum(bool(a.text) for a in group)}/{len(group)} answered", "")
+                  for (notebook, question), group in answered.items()]
+    header = ("student", "total", "per notebook", "by hand", "problems")
+    if not any(row[3] for row in per_student):  # no questions: no column for them
+        header, per_student = header[:3] + header[4:], [row[:3] + row[4:] for row in per_student]
+    return "\n\n".join([_table(header, per_student),
                         _table(("notebook", "check", "part", "passed", "most common failure"), per_check)])
