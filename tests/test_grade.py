@@ -27,7 +27,7 @@ from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 from rl_course.instructor import lesson_index, release
 from rl_course.instructor.grade import __main__ as grade_command
-from rl_course.instructor.grade import answer_key, grade, guard, report
+from rl_course.instructor.grade import answer_key, execute, grade, guard, report
 from rl_course.instructor.grade.execute import NOT_IMPLEMENTED
 from rl_course.instructor.key import qlearning as qlearning_key
 from tests.conftest import ROOT, WORKBOOK, read
@@ -302,6 +302,18 @@ def test_a_machine_where_matplotlib_never_ran_blames_no_submission(tmp_path, mon
     write(plotting, tmp_path / "class" / "plotter" / "lesson.ipynb")
     [graded] = grade([tmp_path / "class"], instructor, time_limit=60)
     assert graded.notes == [] and all(g.passed for g in graded.grades)
+
+
+def test_a_guard_that_does_not_answer_grades_nothing(tmp_path, monkeypatch):
+    # a kernel whose guard is not in place must run no student cell: the submission is not graded
+    monkeypatch.setattr(execute, "GUARD_SECONDS", 3)
+    monkeypatch.setattr(execute, "guard_source", lambda *_: "import time\ntime.sleep(60)")
+    lesson = tiny_lesson()
+    write(lesson, tmp_path / "instructor" / "lesson.ipynb")
+    write(answered(lesson, "lesson.ipynb"), tmp_path / "class" / "alice" / "lesson.ipynb")
+    [graded] = grade([tmp_path / "class"], tmp_path / "instructor", time_limit=60)
+    assert {g.message for g in graded.grades} == {
+        "not graded: grading failed: RuntimeError: the grading guard failed to start: no answer within 3 s"}
 
 
 def question_lesson():

@@ -80,8 +80,9 @@ def run_steps(steps: list[Step], work_folder: Path, denied_reads: list[Path], so
     the student's cells and checks together."""
     outcome = Outcome()
     with Kernel(work_folder, kernel_environment(work_folder), GUARD_SECONDS) as kernel:
-        problem = failure_message(kernel.run(guard_source(work_folder, denied_reads, solution_names),
-                                             GUARD_SECONDS).outputs)
+        guarding = kernel.run(guard_source(work_folder, denied_reads, solution_names), GUARD_SECONDS)
+        problem = failure_message(guarding.outputs) or {"time limit": f"no answer within {GUARD_SECONDS} s",
+                                                        "dead kernel": "the kernel died"}.get(guarding.ended)
         if problem:
             raise RuntimeError(f"the grading guard failed to start: {problem}")
         deadline = monotonic() + time_limit
