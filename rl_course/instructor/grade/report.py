@@ -24,8 +24,9 @@ def by_hand(notebooks: list[GradedNotebook]) -> str:
     answers = [answer for notebook in notebooks for answer in notebook.answers]
     if not answers:
         return ""
+    points = sum(answer.max_points for answer in answers)
     return (f"{len(answers)} answer{'s' if len(answers) > 1 else ''} "
-            f"({_number(sum(a.max_points for a in answers))} points) to grade by hand")
+            f"({_number(points)} point{'s' if points != 1 else ''}) to grade by hand")
 
 
 def rows(graded: list[GradedNotebook]) -> list[tuple[str, ...]]:
