@@ -84,18 +84,17 @@ def summary(graded: list[GradedNotebook]) -> str:
         problems = "; ".join(note for n in notebooks for note in n.notes)
         per_student.append((student, total, scores, by_hand(notebooks), _shorten(problems)))
     by_check: dict[tuple[str, str, str], list] = {}  # in the notebooks' order, as the grades come
+    answered: dict[tuple[str, str], list] = {}
     for notebook in sorted(graded, key=lambda g: g.notebook):
         for grade in notebook.grades:
             by_check.setdefault((grade.notebook, grade.check, grade.part), []).append(grade)
+        for answer in notebook.answers:
+            answered.setdefault((notebook.notebook, answer.question), []).append(answer)
     per_check = []
     for (notebook, check, part), group in by_check.items():
         failures = Counter(grade.message for grade in group if not grade.passed)
         common = failures.most_common(1)[0][0] if failures else ""
         per_check.append((notebook, check, part, f"{sum(g.passed for g in group)}/{len(group)}", _shorten(common)))
-    answered: dict[tuple[str, str], list] = {}
-    for notebook in sorted(graded, key=lambda g: g.notebook):
-        for answer in notebook.answers:
-            answered.setdefault((notebook.notebook, answer.question), []).append(answer)
     per_check += [(notebook, question, "by hand", f"{sum(bool(a.text) for a in group)}/{len(group)} answered", "")
                   for (notebook, question), group in answered.items()]
     header = ("student", "total", "per notebook", "by hand", "problems")
