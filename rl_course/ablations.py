@@ -10,21 +10,34 @@ curves go to. The switches are those of notebook 05's ``make_agent``:
 entry's ``train_env_kwargs``). Variants with the same switches, every study's
 default among them, are one run. :func:`load_ablations` reads the shipped runs'
 curves; ``python -m rl_course.pretrained ablate NAME`` trains them
-(``rl_course.instructor.ablations``).
+(``rl_course.instructor.ablations``), ``seeds`` of each (the block's
+``seeds``). Next to its curves each run keeps :func:`diagnose`'s measurements, the quantity each trick
+acts on, taken at the run's end.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+import torch
+
 from rl_course import pretrained
+from rl_course.buffers import FrameReplayBuffer
+from rl_course.evaluation import estimated_and_true_values
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
 HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty")
 SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
-# what each run keeps: its evaluations, and its training episodes (the lab's TensorBoard curve: the training
-# reward, with exploration noise)
-LOGGED = ("eval_return", "episode_return")
+# what each run keeps: its evaluations, its training episodes (the lab's TensorBoard curve: the training
+# reward, with exploration noise) and critic 1's loss, logged every 100 steps: an actor step for a policy delay
+# of 1, 2 or 4, so the critic's error where the actor climbs it
+LOGGED = ("eval_return", "episode_return", "critic_loss1")
+# what diagnose measures at a run's end, each the quantity one trick acts on
+DIAGNOSTICS = ("overestimation", "roughness", "steering_spread", "useful_fraction")
+SWEEP = np.linspace(-1.0, 1.0, 21)  # the steering values along which roughness looks at the critic
+PROBED_STATES = 256  # memory states roughness averages over
 
 
 def run_name(switches: dict) -> str:
@@ -45,11 +58,90 @@ def runs_of(studies: dict) -> dict[str, dict]:
     return runs
 
 
-def load_ablations(name: str) -> dict[tuple[str, str], dict[str, tuple[np.ndarray, np.ndarray]]]:
-    """The shipped runs: ``(study, variant) -> {metric: (steps, values)}``, the metrics of :data:`LOGGED`."""
+def gathered(agent, warmup_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The actions and rewards of the transitions the policy gathered after the warm-up, still in memory.
+
+    Returns ``(actions, rewards)``, ``(n, action_dim)`` and ``(n,)``, oldest first.
+    """
+    memory = agent.replay_buffer
+    if isinstance(memory, FrameReplayBuffer):  # a slot per frame; an episode's first frame holds no transition
+        written, next_slot = memory.frames_written, memory.frames_written % memory.capacity
+    else:
+        written, next_slot = agent.total_time_step, memory.position
+    slots = np.roll(np.arange(memory.capacity), -next_slot) if written >= memory.capacity else np.arange(written)
+    if isinstance(memory, FrameReplayBuffer):
+        slots = slots[memory.has_transition[slots]]
+    overwritten = agent.total_time_step - len(slots)
+    slots = slots[max(0, warmup_steps - overwritten):]
+    return memory.actions[slots], memory.rewards[slots]
+
+
+def roughness(agent, observations: torch.Tensor) -> float:
+    """How sharply critic 1's value changes along the steering: the mean absolute second difference of
+    Q(s, a) as the first action dimension sweeps :data:`SWEEP`, the others at mu(s). A smooth critic
+    scores near 0, one with narrow peaks and dips high (target smoothing acts on it).
+
+    ``observations``: ``(n, *obs_shape)`` states to probe.
+    """
+    with torch.no_grad():
+        actions = agent.actor_net(observations)
+        values = []
+        for steering in SWEEP:
+            swept = actions.clone()
+            swept[:, 0] = float(steering)
+            values.append(agent.critic_net1(observations, swept))
+        values = torch.stack(values, dim=1)  # (n, len(SWEEP))
+    return float((values[:, 2:] - 2 * values[:, 1:-1] + values[:, :-2]).abs().mean())
+
+
+def diagnose(agent, env, seeds, warmup_steps: int) -> dict[str, float]:
+    """What each trick acts on, measured on a trained agent (the names of :data:`DIAGNOSTICS`).
+
+    - ``overestimation``: critic 1's Q(s, mu(s)) minus the discounted return the greedy policy then
+      earns, on the reward the critic learnt (``env``, the training environment), averaged over the
+      start states of ``seeds`` (twin Q acts on it). The episode's time limit cuts the true return,
+      by the same small share for every variant.
+    - ``roughness``: :func:`roughness` on memory states (target smoothing).
+    - ``steering_spread``: the standard deviation of the steering (the first action dimension) the
+      memory holds from after the warm-up: how widely the exploration covered the actions.
+    - ``useful_fraction``: the share of those transitions with a positive reward (on CarRacing, a new
+      tile within the action repeat's frames): what the budget bought that teaches (the reward).
+    The random generators of training are not touched; the probed states come from a fixed generator.
+    """
+    def estimate(observation):
+        with torch.no_grad():
+            state = agent.on_device(observation).unsqueeze(0)
+            return agent.critic_net1(state, agent.actor_net(state)).item()
+
+    def policy(observation):
+        with torch.no_grad():
+            return agent.decide_agent_actions(agent.on_device(observation), exploring=False)
+    estimated, true = estimated_and_true_values(estimate, policy, env, seeds, agent.gamma)
+    batch = agent.replay_buffer.sample(PROBED_STATES, np.random.default_rng(0))
+    actions, rewards = gathered(agent, warmup_steps)
+    return {"overestimation": float(np.mean(estimated - true)), "roughness": roughness(agent, batch.observations),
+            "steering_spread": float(actions[:, 0].std()), "useful_fraction": float(np.mean(rewards > 0))}
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One variant's runs, one per seed: ``curves[metric][k]`` is seed k's ``(steps, values)`` of a metric of
+    :data:`LOGGED`, ``measured[name][k]`` its :func:`diagnose` figure."""
+
+    seeds: tuple[int, ...]
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]]
+    measured: dict[str, np.ndarray]
+
+
+def load_ablations(name: str) -> dict[tuple[str, str], Variant]:
+    """The shipped runs: ``(study, variant) ->`` its :class:`Variant`."""
     block = pretrained.entry_of(name)["ablations"]
     with np.load(pretrained.shipped_file(block["file"], block["command"])) as data:
-        runs = {run: {metric: (data[f"{metric}_steps_{index}"], data[f"{metric}_{index}"]) for metric in LOGGED}
-                for index, run in enumerate(data["runs"].tolist())}
+        seeds, names = tuple(data["seeds"].tolist()), data["diagnostic_names"].tolist()
+        runs = {run: Variant(seeds,
+                             {metric: [(data[f"{metric}_steps_{r}_{k}"], data[f"{metric}_{r}_{k}"])
+                                       for k in range(len(seeds))] for metric in LOGGED},
+                             {diagnostic: data["diagnostics"][r, :, d] for d, diagnostic in enumerate(names)})
+                for r, run in enumerate(data["runs"].tolist())}
     return {(study, variant): runs[run_name(switches)]
             for study, variants in block["studies"].items() for variant, switches in variants.items()}

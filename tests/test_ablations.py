@@ -5,7 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from rl_course import ablations, pretrained
+import torch
+
+from rl_course import ablations, pretrained, td3
 from rl_course.instructor import ablations as instructor_ablations
 from rl_course.instructor import training
 from tests.test_tools import tiny_td3_entry
@@ -19,7 +21,7 @@ def tiny(tmp_path, monkeypatch):
     """A Pendulum entry of 200 steps with two studies, in a registry of its own under ``tmp_path``."""
     entry = tiny_td3_entry()
     entry.update(steps=200, eval_every=100)
-    entry["ablations"] = {"studies": STUDIES, "steps": 200, "eval_every": 100, "eval_episodes": 1,
+    entry["ablations"] = {"studies": STUDIES, "seeds": [0, 1], "steps": 200, "eval_every": 100, "eval_episodes": 1,
                           "file": "tiny-ablations.npz", "command": "python -m rl_course.pretrained ablate tiny",
                           "wall_time_s": None, "hardware": None}
     registry = tmp_path / "registry.json"
@@ -29,46 +31,86 @@ def tiny(tmp_path, monkeypatch):
     return entry
 
 
-def test_each_distinct_variant_trains_once_and_a_default_is_the_entry_s_own_run(tiny, tmp_path):
+def test_each_distinct_variant_trains_once_per_seed_and_a_default_is_the_entry_s_own_run(tiny, tmp_path):
     with pytest.raises(FileNotFoundError, match=r"reproduce it with `python -m rl_course.pretrained ablate tiny`"):
         ablations.load_ablations("tiny")
     block = instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=2)
     assert sorted(path.name for path in (tmp_path / "runs").iterdir()) == [
-        "tiny-ablation-default.pt", "tiny-ablation-policy_delay=1.pt", "tiny-ablation-twin_q=False.pt"]
+        f"tiny-ablation-{run}-seed{seed}.pt" for run in ("default", "policy_delay=1", "twin_q=False") for seed in (0, 1)]
     assert block["wall_time_s"] > 0 and block["hardware"].endswith("2 run(s) at a time")
     assert pretrained.entry_of("tiny")["ablations"] == block  # written back to the registry
 
     runs = ablations.load_ablations("tiny")
     assert set(runs) == {(study, variant) for study, variants in STUDIES.items() for variant in variants}
-    assert all(set(series) == set(ablations.LOGGED) for series in runs.values())
-    steps, default = runs["twin Q", "TD3"]["eval_return"]
+    for variant in runs.values():
+        assert variant.seeds == (0, 1) and set(variant.curves) == set(ablations.LOGGED)
+        assert all(len(per_seed) == 2 for per_seed in variant.curves.values())
+        assert set(variant.measured) == set(ablations.DIAGNOSTICS)
+        assert all(values.shape == (2,) and np.isfinite(values).all() for values in variant.measured.values())
+    default = runs["twin Q", "TD3"]
+    (steps, first), (_, second) = default.curves["eval_return"]
     np.testing.assert_array_equal(steps, [100, 200])
-    np.testing.assert_array_equal(runs["policy delay", "d=2"]["eval_return"][1], default)  # one run, both defaults
-    assert not np.array_equal(runs["twin Q", "single Q"]["eval_return"][1], default)  # a switch changes the run
-    assert not np.array_equal(runs["policy delay", "d=1"]["eval_return"][1], default)
-    # the default variant is the entry's own run, as notebook 05 takes it from its section 7
+    assert not np.array_equal(first, second)  # two seeds, two runs
+    for metric in ablations.LOGGED:  # one run, both defaults
+        for (_, a), (_, b) in zip(runs["policy delay", "d=2"].curves[metric], default.curves[metric]):
+            np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(runs["twin Q", "single Q"].curves["eval_return"][0][1], first)  # a switch changes it
+    assert not np.array_equal(runs["policy delay", "d=1"].curves["eval_return"][0][1], first)
+    # the default variant's first seed is the entry's own run, as notebook 05 takes it from its section 7
     own = training._train_deep("tiny", tiny, training.DEEP_BUILDERS["td3"], tmp_path / "own")
-    np.testing.assert_allclose(own["curves"][0], default, rtol=1e-6)
-    np.testing.assert_allclose(own["episode_returns"], runs["twin Q", "TD3"]["episode_return"][1], rtol=1e-6)
+    np.testing.assert_allclose(own["curves"][0], first, rtol=1e-6)
+    np.testing.assert_allclose(own["episode_returns"], default.curves["episode_return"][0][1], rtol=1e-6)
 
     instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=1)  # finished runs are read back, not trained again
-    for key, series in ablations.load_ablations("tiny").items():
-        for metric, (metric_steps, values) in series.items():
-            np.testing.assert_array_equal(metric_steps, runs[key][metric][0])
-            np.testing.assert_array_equal(values, runs[key][metric][1])
+    for key, variant in ablations.load_ablations("tiny").items():
+        for metric, per_seed in variant.curves.items():
+            for (steps, values), (old_steps, old_values) in zip(per_seed, runs[key].curves[metric]):
+                np.testing.assert_array_equal(steps, old_steps)
+                np.testing.assert_array_equal(values, old_values)
+        for diagnostic, values in variant.measured.items():  # measured again on the same weights and memory
+            np.testing.assert_array_equal(values, runs[key].measured[diagnostic])
+
+
+def test_the_gathered_transitions_leave_out_the_warm_up_and_keep_the_order(tiny):
+    agent = td3.build_td3_agent(pretrained.make_env(tiny), tiny["hyperparameters"], 60, seed=0)
+    agent.train(60, warmup_steps=20)
+    actions, rewards = ablations.gathered(agent, warmup_steps=20)
+    assert actions.shape == (40, 1) and rewards.shape == (40,)
+    np.testing.assert_array_equal(rewards, agent.replay_buffer.rewards[20:60])
+
+
+def test_a_critic_with_a_kink_along_the_steering_is_rougher_than_a_straight_one():
+    class Critic(torch.nn.Module):
+        def __init__(self, kink):
+            super().__init__()
+            self.kink = kink
+
+        def forward(self, observations, actions):
+            return actions[:, 0] + self.kink * (actions[:, 0] - 0.3).abs()
+
+    class Agent:
+        actor_net = staticmethod(lambda observations: torch.zeros(len(observations), 2))
+
+    straight, kinked = Agent(), Agent()
+    straight.critic_net1, kinked.critic_net1 = Critic(0.0), Critic(5.0)
+    observations = torch.zeros(8, 3)
+    assert ablations.roughness(straight, observations) == pytest.approx(0.0, abs=1e-6)
+    # the kink bends the slope by 2 * 5 at one of the 19 inner points of the sweep, 0.1 apart
+    assert ablations.roughness(kinked, observations) == pytest.approx(2 * 5 * 0.1 / 19, rel=1e-3)
 
 
 def test_an_interrupted_run_resumes_where_it_stopped(tiny, tmp_path, training_starts):
     whole, stopped = json.loads(json.dumps(tiny)), json.loads(json.dumps(tiny))
     whole["ablations"]["steps"] = 400
     stopped["ablations"]["steps"] = 200  # a first session that ends at step 200 (an episode's end), then a second
-    uninterrupted = instructor_ablations.train_run(whole, {"twin_q": False}, tmp_path / "a.pt")
-    instructor_ablations.train_run(stopped, {"twin_q": False}, tmp_path / "b.pt")
-    resumed = instructor_ablations.train_run(whole, {"twin_q": False}, tmp_path / "b.pt")
+    uninterrupted = instructor_ablations.train_run(whole, {"twin_q": False}, 1, tmp_path / "a.pt")
+    instructor_ablations.train_run(stopped, {"twin_q": False}, 1, tmp_path / "b.pt")
+    resumed = instructor_ablations.train_run(whole, {"twin_q": False}, 1, tmp_path / "b.pt")
     assert training_starts == [0, 0, 200]  # the second session went on from the checkpoint
     for metric in ablations.LOGGED:
         for one_piece, two_pieces in zip(uninterrupted[0][metric], resumed[0][metric]):
             np.testing.assert_array_equal(one_piece, two_pieces)
+    assert uninterrupted[1] == resumed[1]  # the same measurements at the end
 
 
 def test_an_unknown_switch_is_named_with_the_known_ones():
@@ -87,7 +129,9 @@ def test_every_registry_ablation_block_names_known_switches_and_loads_or_says_ho
                 ablations.load_ablations(name)
             continue
         assert block["wall_time_s"] > 0 and block["hardware"]
-        for series in ablations.load_ablations(name).values():
-            steps, returns = series["eval_return"]
-            assert steps[-1] == block["steps"] and (steps % block["eval_every"] == 0).all()
-            assert returns.shape == steps.shape and series["episode_return"][0][-1] <= block["steps"]
+        for variant in ablations.load_ablations(name).values():
+            assert list(variant.seeds) == block["seeds"]
+            for (steps, returns), (episode_steps, _) in zip(variant.curves["eval_return"],
+                                                           variant.curves["episode_return"]):
+                assert steps[-1] == block["steps"] and (steps % block["eval_every"] == 0).all()
+                assert returns.shape == steps.shape and episode_steps[-1] <= block["steps"]

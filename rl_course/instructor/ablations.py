@@ -1,10 +1,11 @@
-"""Training a TD3 entry's ablations at their full budget, resumable, side by side in processes.
+"""Training a TD3 entry's ablations at their full budget, a few seeds each, resumable, side by side in processes.
 
     python -m rl_course.pretrained ablate carracing-td3 [--jobs 2] [--checkpoint-dir runs/pretrained]
 
-Each run checkpoints into ``checkpoint_dir``: the same command resumes the unfinished runs and
-reads the finished ones back. ``jobs`` runs train side by side, each in its own process on the
-entry's torch threads. The studies and switches are :mod:`rl_course.ablations`'.
+Each run (a variant and a seed) checkpoints into ``checkpoint_dir``: the same command resumes the
+unfinished runs and reads the finished ones back. ``jobs`` runs train side by side, each in its own
+process on the entry's torch threads. The runs go seed by seed, so that an interrupted block has
+every variant's first seeds. The studies, switches and measurements are :mod:`rl_course.ablations`'.
 """
 
 from __future__ import annotations
@@ -17,15 +18,19 @@ import numpy as np
 import torch
 
 from rl_course import pretrained, td3
-from rl_course.ablations import AGENT_SWITCHES, HYPERPARAMETER_SWITCHES, LOGGED, runs_of
+from rl_course.ablations import AGENT_SWITCHES, DIAGNOSTICS, HYPERPARAMETER_SWITCHES, LOGGED, diagnose, runs_of
 from rl_course.instructor import training
 
 
-def train_run(entry: dict, switches: dict, checkpoint: Path) -> tuple[dict, float]:
-    """One variant: its series ``metric -> (steps, values)`` of :data:`LOGGED`, and its seconds (training,
-    evaluations)."""
-    budget, seed = entry["ablations"], entry["seeds"][0]
-    h = {**entry["hyperparameters"], **{key: switches[key] for key in HYPERPARAMETER_SWITCHES if key in switches}}
+def train_run(entry: dict, switches: dict, seed: int, checkpoint: Path) -> tuple[dict, dict, float]:
+    """One variant, one seed: its series ``metric -> (steps, values)`` of :data:`LOGGED`, its
+    :func:`diagnose` measurements, and its seconds (training, evaluations)."""
+    budget = entry["ablations"]
+    # a constant exploration noise: a decay would start at the warm-up's end of so short a run, and the noise
+    # study compares levels
+    h = {key: value for key, value in entry["hyperparameters"].items()
+         if key not in ("noise_sigma_end", "noise_decay_from")}
+    h.update({key: switches[key] for key in HYPERPARAMETER_SWITCHES if key in switches})
     reward_kwargs = entry.get("train_env_kwargs", {}) if switches.get("custom_reward", True) else {}
     agent = td3.build_td3_agent(pretrained.make_env(entry, **reward_kwargs), h, budget["steps"], seed)
     for key in AGENT_SWITCHES:
@@ -33,39 +38,48 @@ def train_run(entry: dict, switches: dict, checkpoint: Path) -> tuple[dict, floa
     if checkpoint.exists():
         agent.load_checkpoint(checkpoint)
     eval_seed = entry.get("eval_seed", pretrained.DEFAULT_EVALUATION_SEED)
+    eval_seeds = range(eval_seed, eval_seed + budget["eval_episodes"])
     metrics = agent.train(budget["steps"], warmup_steps=h["warmup_steps"], update_every=h["update_every"],
-                          eval_every=budget["eval_every"],
-                          eval_seeds=range(eval_seed, eval_seed + budget["eval_episodes"]),
-                          eval_env=pretrained.make_env(entry), checkpoint_path=checkpoint,
-                          checkpoint_every=entry["checkpoint_every"], progress=False)
-    return {metric: metrics.series(metric) for metric in LOGGED}, agent.train_seconds + agent.eval_seconds
+                          eval_every=budget["eval_every"], eval_seeds=eval_seeds, eval_env=pretrained.make_env(entry),
+                          checkpoint_path=checkpoint, checkpoint_every=entry["checkpoint_every"], progress=False)
+    measured = diagnose(agent, agent.env, eval_seeds, h["warmup_steps"])
+    return ({metric: metrics.series(metric) for metric in LOGGED}, measured,
+            agent.train_seconds + agent.eval_seconds)
 
 
 def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
-    """Train entry ``name``'s ablations, write their curves file and the block's wall time and hardware."""
+    """Train entry ``name``'s ablations, write their curves and measurements file, and the block's wall time
+    and hardware."""
     entry = pretrained.entry_of(name)
     if entry["algorithm"] != "td3" or "ablations" not in entry:
         raise ValueError(f"{name}: ablations need a td3 entry with an 'ablations' block")
     if jobs < 1:
         raise ValueError(f"jobs is how many runs train at once, at least 1; got {jobs}")
     runs = runs_of(entry["ablations"]["studies"])
-    finished = train_runs(name, entry, runs, Path(checkpoint_dir), jobs)
-    if len({tuple(series["eval_return"][0]) for series, _ in finished.values()}) > 1:
+    seeds = entry["ablations"].get("seeds", entry["seeds"][:1])
+    finished = train_runs(name, entry, runs, seeds, Path(checkpoint_dir), jobs)
+    if len({tuple(series["eval_return"][0]) for series, *_ in finished.values()}) > 1:
         raise ValueError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
                          "were some checkpointed under another budget? Move them away and rerun")
-    arrays = {"runs": np.array(list(runs)), "seconds": np.array([finished[run][1] for run in runs])}
-    for index, run in enumerate(runs):  # the series differ in length (episodes): one pair of arrays each
-        for metric, (steps, values) in finished[run][0].items():
-            arrays[f"{metric}_steps_{index}"], arrays[f"{metric}_{index}"] = steps, values.astype(np.float32)
+    arrays = {"runs": np.array(list(runs)), "seeds": np.array(seeds), "diagnostic_names": np.array(DIAGNOSTICS),
+              "seconds": np.array([[finished[run, seed][2] for seed in seeds] for run in runs]),
+              "diagnostics": np.array([[[finished[run, seed][1][d] for d in DIAGNOSTICS] for seed in seeds]
+                                       for run in runs])}
+    for r, run in enumerate(runs):  # the series differ in length (episodes): one pair of arrays each
+        for k, seed in enumerate(seeds):
+            for metric, (steps, values) in finished[run, seed][0].items():
+                arrays[f"{metric}_steps_{r}_{k}"], arrays[f"{metric}_{r}_{k}"] = steps, values.astype(np.float32)
     training.write_arrays(pretrained.FOLDER / entry["ablations"]["file"], arrays)
     written = training.update_entry(name, lambda fresh: fresh["ablations"].update(
         wall_time_s=round(float(arrays["seconds"].sum()), 1),
-        hardware=f"{training.hardware()}, {min(jobs, len(runs))} run(s) at a time"))
+        hardware=f"{training.hardware()}, {min(jobs, len(runs) * len(seeds))} run(s) at a time"))
     return written["ablations"]
 
 
-def train_runs(name: str, entry: dict, runs: dict[str, dict], checkpoint_dir: Path, jobs: int) -> dict:
-    """``run -> (series, seconds)`` of :func:`train_run`, ``jobs`` runs at a time, a line printed as each ends."""
+def train_runs(name: str, entry: dict, runs: dict[str, dict], seeds: list[int], checkpoint_dir: Path,
+               jobs: int) -> dict:
+    """``(run, seed) -> (series, measured, seconds)`` of :func:`train_run`, ``jobs`` runs at a time, a line
+    printed as each ends."""
     checkpoint_dir.mkdir(parents=True, exist_ok=True)
     threads = entry.get("torch_threads", 1)
     torch.set_num_threads(threads)  # what the hardware line reports: each run's threads
@@ -73,12 +87,13 @@ def train_runs(name: str, entry: dict, runs: dict[str, dict], checkpoint_dir: Pa
     # spawned, not forked: each process starts its own torch, on the entry's threads as its own run
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
                              initializer=torch.set_num_threads, initargs=(threads,)) as pool:
-        futures = {pool.submit(train_run, entry, switches, checkpoint_dir / f"{name}-ablation-{run}.pt"): run
-                   for run, switches in runs.items()}
+        futures = {pool.submit(train_run, entry, switches, seed,
+                               checkpoint_dir / f"{name}-ablation-{run}-seed{seed}.pt"): (run, seed)
+                   for seed in seeds for run, switches in runs.items()}
         for future in as_completed(futures):  # the full budget's runs end minutes apart
-            run = futures[future]
-            finished[run] = future.result()
-            series, seconds = finished[run]
-            print(f"{name} {run}: evaluations {np.round(series['eval_return'][1], 1).tolist()}, {seconds:.0f} s",
-                  flush=True)
-    return {run: finished[run] for run in runs}
+            run, seed = futures[future]
+            finished[run, seed] = series, measured, seconds = future.result()
+            figures = ", ".join(f"{key} {value:.3g}" for key, value in measured.items())
+            print(f"{name} {run} seed {seed}: evaluations {np.round(series['eval_return'][1], 1).tolist()}; "
+                  f"{figures}; {seconds:.0f} s", flush=True)
+    return finished
