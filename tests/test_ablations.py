@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-
 import torch
 
 from rl_course import ablations, pretrained, td3
@@ -36,7 +35,8 @@ def test_each_distinct_variant_trains_once_per_seed_and_a_default_is_the_entry_s
         ablations.load_ablations("tiny")
     block = instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=2)
     assert sorted(path.name for path in (tmp_path / "runs").iterdir()) == [
-        f"tiny-ablation-{run}-seed{seed}.pt" for run in ("default", "policy_delay=1", "twin_q=False") for seed in (0, 1)]
+        f"tiny-ablation-{run}-seed{seed}.pt"
+        for run in ("default", "policy_delay=1", "twin_q=False") for seed in (0, 1)]
     assert block["wall_time_s"] > 0 and block["hardware"].endswith("2 run(s) at a time")
     assert pretrained.entry_of("tiny")["ablations"] == block  # written back to the registry
 
