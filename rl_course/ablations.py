@@ -34,7 +34,7 @@ SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
 # of 1, 2 or 4, so the critic's error where the actor climbs it
 LOGGED = ("eval_return", "episode_return", "critic_loss1")
 # what diagnose measures at a run's end, each the quantity one trick acts on
-DIAGNOSTICS = ("overestimation", "roughness", "steering_spread", "useful_fraction")
+DIAGNOSTICS = ("estimated_value", "true_value", "roughness", "steering_spread", "useful_fraction")
 SWEEP = np.linspace(-1.0, 1.0, 21)  # the steering values along which roughness looks at the critic
 PROBED_STATES = 256  # memory states roughness averages over
 
@@ -96,10 +96,11 @@ def roughness(agent, observations: torch.Tensor) -> float:
 def diagnose(agent, env, seeds, warmup_steps: int) -> dict[str, float]:
     """What each trick acts on, measured on a trained agent (the names of :data:`DIAGNOSTICS`).
 
-    - ``overestimation``: critic 1's Q(s, mu(s)) minus the discounted return the greedy policy then
-      earns, on the reward the critic learnt (``env``, the training environment), averaged over the
-      start states of ``seeds`` (twin Q acts on it). The episode's time limit cuts the true return,
-      by the same small share for every variant.
+    - ``estimated_value`` and ``true_value``: critic 1's Q(s, mu(s)) and the discounted return the
+      greedy policy then earns, on the reward the critic learnt (``env``, the training environment),
+      each averaged over the start states of ``seeds``; their difference is the critic's overestimation
+      (twin Q acts on it). The episode's time limit cuts the true return, by the same small share for
+      every variant.
     - ``roughness``: :func:`roughness` on memory states (target smoothing).
     - ``steering_spread``: the standard deviation of the steering (the first action dimension) the
       memory holds from after the warm-up: how widely the exploration covered the actions.
@@ -118,7 +119,8 @@ def diagnose(agent, env, seeds, warmup_steps: int) -> dict[str, float]:
     estimated, true = estimated_and_true_values(estimate, policy, env, seeds, agent.gamma)
     batch = agent.replay_buffer.sample(PROBED_STATES, np.random.default_rng(0))
     actions, rewards = gathered(agent, warmup_steps)
-    return {"overestimation": float(np.mean(estimated - true)), "roughness": roughness(agent, batch.observations),
+    return {"estimated_value": float(estimated.mean()), "true_value": float(true.mean()),
+            "roughness": roughness(agent, batch.observations),
             "steering_spread": float(actions[:, 0].std()), "useful_fraction": float(np.mean(rewards > 0))}
 
 
