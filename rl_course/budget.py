@@ -49,19 +49,26 @@ class Budget:
     def announce(self, what: str, steps: int, entry: dict) -> None:
         """Say how long a training cell will take, before it starts.
 
-        The rate is that of the shipped run of the same agent, ``entry`` (its registry entry: steps,
-        wall time and hardware, evaluations included); the progress bar then shows this machine's.
+        At the lab budget the rate is the one measured there, the entry's ``lab_timing``
+        (``{"steps", "seconds", "hardware", "measured"}``: the whole notebook at the lab budget,
+        timed, its trainings' steps over its seconds, so a little slower than the trainings alone).
+        Otherwise, or where none was measured, it is the rate of the shipped run of the same agent,
+        ``entry`` (its registry entry: steps, wall time and hardware, evaluations included). The
+        progress bar then shows this machine's.
 
         Args:
             what: the cell's training, in the reader's words ("section 5's run, stopped and resumed").
             steps: the environment steps it takes in all, at this budget.
-            entry: the registry entry (``rl_course.pretrained.entry_of``) whose run measured the rate.
+            entry: the registry entry (``rl_course.pretrained.entry_of``) whose runs measured the rate.
         """
-        rate = entry["steps"] / entry["wall_time_s"]
+        timing = entry.get("lab_timing") if self.name == "lab" else None
+        if timing:
+            rate, source = timing["steps"] / timing["seconds"], f"the lab budget's rate on {timing['hardware']}"
+        else:
+            rate, source = entry["steps"] / entry["wall_time_s"], f"the shipped run's rate on {entry['hardware']}"
         minutes = steps / rate / 60
         length = f"about {minutes:.0f} min" if minutes >= 1 else "under a minute"
-        print(f"{what}: {steps:,} steps at the {self.name} budget, {length} at {rate:,.0f} steps/s "
-              f"(the shipped run's rate on {entry['hardware']})")
+        print(f"{what}: {steps:,} steps at the {self.name} budget, {length} at {rate:,.0f} steps/s ({source})")
 
 
 def budget() -> Budget:

@@ -38,6 +38,16 @@ def test_a_training_cell_says_how_long_it_will_take_at_the_rate_of_the_shipped_r
     assert "under a minute" in capsys.readouterr().out
 
 
+def test_at_the_lab_budget_a_training_cell_announces_the_rate_measured_there(capsys):
+    entry = {"steps": 6_000, "wall_time_s": 100.0, "hardware": "a 2-core laptop",
+             "lab_timing": {"steps": 30_000, "seconds": 250.0, "hardware": "another laptop"}}
+    rl_course.Budget("lab").announce("three runs", 30_000, entry)
+    assert capsys.readouterr().out == ("three runs: 30,000 steps at the lab budget, about 4 min at 120 steps/s "
+                                       "(the lab budget's rate on another laptop)\n")
+    rl_course.Budget("full").announce("the full run", 6_000, entry)  # the full budget reproduces the shipped run
+    assert "about 2 min at 60 steps/s (the shipped run's rate on a 2-core laptop)" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("chosen, expected", [(None, "quick"), ("full", "full")])
 def test_pytest_runs_notebooks_quick_unless_told_otherwise(chosen, expected):
     """notebooks/conftest.py, which pytest loads before starting the notebook kernels."""

@@ -172,6 +172,10 @@ def provenance(name: str) -> str:
              f"  took       {duration(entry['wall_time_s'])}, evaluations included" if entry.get("wall_time_s")
              else "  took       - (not trained yet)",
              f"  on         {entry.get('hardware', '-')}"]
+    if "lab_timing" in entry:
+        timing = entry["lab_timing"]
+        lines.append(f"  lab budget {timing['steps']:,} steps of training, the notebook in "
+                     f"{duration(timing['seconds'])} on {timing['hardware']}")
     if "finalists" in entry:
         lines.append(f"  shipped    the best of its {entry['finalists']} best evaluations, replayed on "
                      f"{len(entry['validation_seeds'])} validation games")
