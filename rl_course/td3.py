@@ -140,6 +140,19 @@ class TD3Agent(TD3BaseAgent):
         return losses
 
 
+def exploration_schedule(hyperparameters: dict | TD3Config, total_steps: int):
+    """``step -> sigma`` of a decaying exploration noise over a run of ``total_steps``, or None (a constant sigma).
+
+    The decay starts at the fraction ``noise_decay_from`` of the run, so that training ends on data the
+    nearly greedy policy gathered: the policy the evaluations drive.
+    """
+    h = TD3Config.from_hyperparameters(hyperparameters)
+    if h.noise_sigma_end is None:
+        return None
+    return lambda step: schedules.linear(step, h.noise_decay_from * total_steps, total_steps,
+                                         h.noise_sigma, h.noise_sigma_end)
+
+
 def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, seed: int, device=None,
                     metrics=None) -> TD3Agent:
     """A ``TD3Agent`` for a run of ``total_steps``, configured by a registry entry's hyperparameters.
@@ -164,12 +177,8 @@ def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, se
         buffer = ReplayBuffer(h.buffer_size, observation_shape, action_space.shape, action_dtype=np.float32,
                               device=device)
     noise = GaussianNoise(action_dim, h.noise_sigma, seed)
-    noise_schedule = None
-    if h.noise_sigma_end is not None:
-        noise_schedule = lambda step: schedules.linear(step, h.noise_decay_from * total_steps, total_steps,
-                                                       h.noise_sigma, h.noise_sigma_end)
     return TD3Agent(env, buffer, actor, *critics, noise, seed, gamma=h.gamma, tau=h.tau,
                     lr_actor=h.lr_actor, lr_critic=h.lr_critic, batch_size=h.batch_size,
                     policy_delay=h.policy_delay, target_noise=h.target_noise, noise_clip=h.noise_clip,
-                    saturation_penalty=h.saturation_penalty, noise_schedule=noise_schedule,
+                    saturation_penalty=h.saturation_penalty, noise_schedule=exploration_schedule(h, total_steps),
                     device=device, metrics=metrics)
