@@ -295,6 +295,20 @@ def tiny_td3_entry():
     return entry
 
 
+def test_an_entry_with_final_weights_ships_its_last_evaluation_s_weights_beside_the_chosen_ones(tmp_path, monkeypatch):
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
+    entry = dict(tiny_td3_entry(), steps=300, final_weights="tiny-final.pt")
+    arrays = training._train_deep("tiny", entry, training.DEEP_BUILDERS["td3"], tmp_path / "run")
+    snapshots = tmp_path / "run" / "tiny-seed0-snapshots"
+    assert (tmp_path / "tiny-final.pt").read_bytes() == (snapshots / "step300.pt").read_bytes()
+    run = pretrained.Pretrained("tiny", entry, arrays)
+    last = evaluate(run.make_env(), run.final_policy(), [entry["eval_seed"]])
+    assert last.mean == pytest.approx(arrays["curves"][0, -1], abs=1e-4)  # the last evaluation, played again
+    chosen = pretrained.Pretrained("tiny", {k: v for k, v in entry.items() if k != "final_weights"}, arrays)
+    with pytest.raises(KeyError, match="tiny ships only its chosen weights"):
+        chosen.final_policy()
+
+
 def test_a_long_run_resumes_from_its_checkpoint_and_ships_its_best_evaluation(tmp_path, monkeypatch, training_starts):
     monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
     entry = tiny_td3_entry()

@@ -98,6 +98,10 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
                 # B023: atomic_write calls the lambda at once, within this iteration
                 atomic_write(pretrained.FOLDER / entry["weights"], lambda path: shutil.copyfile(chosen, path))  # noqa: B023
                 arrays.update(choice)
+                if "final_weights" in entry:  # the last evaluation's weights too, to compare with the chosen ones
+                    last = snapshots / f"step{int(metrics.series('eval_return')[0][-1])}.pt"
+                    atomic_write(pretrained.FOLDER / entry["final_weights"],
+                                 lambda path: shutil.copyfile(last, path))  # noqa: B023
             else:
                 agent.save(pretrained.FOLDER / entry["weights"], names=[entry["policy_network"]])
             arrays["episode_steps"], arrays["episode_returns"] = metrics.series("episode_return")

@@ -69,6 +69,14 @@ class Pretrained:
         """The shipped policy network (Q-network or actor) of a deep entry, in evaluation mode."""
         return policy_network(self.name, self.entry, FOLDER / self.entry["weights"])
 
+    def final_policy(self):
+        """The policy of the run's last evaluation, where the entry ships it (``final_weights``) beside the
+        chosen weights: what the run ended with, to compare with what it shipped."""
+        if "final_weights" not in self.entry:
+            raise KeyError(f"{self.name} ships only its chosen weights; an entry with \"final_weights\" ships the "
+                           "last evaluation's too")
+        return network_policy(self.entry, policy_network(self.name, self.entry, FOLDER / self.entry["final_weights"]))
+
     @property
     def curves(self) -> np.ndarray:
         """Tabular: per-episode returns ``(n_seeds, n_episodes)``; deep: evaluation returns ``(n_seeds, n_evals)``."""
@@ -181,6 +189,8 @@ def provenance(name: str) -> str:
                      f"{len(entry['validation_seeds'])} validation games")
     elif entry.get("keep") == "best":
         lines.append("  shipped    the weights of its best evaluation")
+    if "final_weights" in entry:
+        lines.append(f"  and        the weights of its last evaluation, {entry['final_weights']}")
     lines.append("  hyperparameters " + json.dumps(entry.get("hyperparameters", {}), ensure_ascii=False))
     return "\n".join(lines)
 
