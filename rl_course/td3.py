@@ -140,16 +140,17 @@ class TD3Agent(TD3BaseAgent):
         return losses
 
 
-def exploration_schedule(config: TD3Config, total_steps: int):
+def exploration_schedule(hyperparameters: dict | TD3Config, total_steps: int):
     """``step -> sigma`` of a decaying exploration noise over a run of ``total_steps``, or None (a constant sigma).
 
-    The decay starts at the fraction ``noise_decay_from`` of the run, so training ends on data that the
-    nearly greedy policy gathered: what the evaluations drive.
+    The decay starts at the fraction ``noise_decay_from`` of the run, so that training ends on data the
+    nearly greedy policy gathered: the policy the evaluations drive.
     """
-    if config.noise_sigma_end is None:
+    h = TD3Config.from_hyperparameters(hyperparameters)
+    if h.noise_sigma_end is None:
         return None
-    return lambda step: schedules.linear(step, config.noise_decay_from * total_steps, total_steps,
-                                         config.noise_sigma, config.noise_sigma_end)
+    return lambda step: schedules.linear(step, h.noise_decay_from * total_steps, total_steps,
+                                         h.noise_sigma, h.noise_sigma_end)
 
 
 def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, seed: int, device=None,
