@@ -25,6 +25,7 @@ import torch
 from rl_course import pretrained
 from rl_course.buffers import FrameReplayBuffer
 from rl_course.evaluation import estimated_and_true_values
+from rl_course.td3 import deterministic_policy
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
 HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty")
@@ -112,11 +113,8 @@ def diagnose(agent, env, seeds, warmup_steps: int) -> dict[str, float]:
         with torch.no_grad():
             state = agent.on_device(observation).unsqueeze(0)
             return agent.critic_net1(state, agent.actor_net(state)).item()
-
-    def policy(observation):
-        with torch.no_grad():
-            return agent.decide_agent_actions(agent.on_device(observation), exploring=False)
-    estimated, true = estimated_and_true_values(estimate, policy, env, seeds, agent.gamma)
+    estimated, true = estimated_and_true_values(estimate, deterministic_policy(agent.actor_net), env, seeds,
+                                                agent.gamma)
     batch = agent.replay_buffer.sample(PROBED_STATES, np.random.default_rng(0))
     actions, rewards = gathered(agent, warmup_steps)
     return {"estimated_value": float(estimated.mean()), "true_value": float(true.mean()),

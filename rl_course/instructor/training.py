@@ -94,19 +94,20 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
         if shipped:  # the package gets the weights only when the run is complete
             if keep_best:
                 choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
-                chosen = snapshots / f"step{choice['shipped_step']}.pt"
-                # B023: atomic_write calls the lambda at once, within this iteration
-                atomic_write(pretrained.FOLDER / entry["weights"], lambda path: shutil.copyfile(chosen, path))  # noqa: B023
+                ship_snapshot(snapshots / f"step{choice['shipped_step']}.pt", entry["weights"])
                 arrays.update(choice)
                 if "final_weights" in entry:  # the last evaluation's weights too, to compare with the chosen ones
-                    last = snapshots / f"step{int(metrics.series('eval_return')[0][-1])}.pt"
-                    atomic_write(pretrained.FOLDER / entry["final_weights"],
-                                 lambda path: shutil.copyfile(last, path))  # noqa: B023
+                    ship_snapshot(snapshots / f"step{int(eval_steps[-1])}.pt", entry["final_weights"])
             else:
                 agent.save(pretrained.FOLDER / entry["weights"], names=[entry["policy_network"]])
             arrays["episode_steps"], arrays["episode_returns"] = metrics.series("episode_return")
     arrays = {key: np.asarray(value, dtype=np.float32 if key == "curves" else None) for key, value in arrays.items()}
     return {**arrays, "eval_steps": eval_steps}
+
+
+def ship_snapshot(snapshot: Path, file: str) -> None:
+    """Copy a run's snapshot of weights into the package as ``file``, atomically."""
+    atomic_write(pretrained.FOLDER / file, lambda path: shutil.copyfile(snapshot, path))
 
 
 def best_evaluations(metrics: MetricsLog, episodes: int, count: int) -> list[int]:
