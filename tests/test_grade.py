@@ -33,7 +33,9 @@ from rl_course.instructor.key import qlearning as qlearning_key
 from tests.conftest import ROOT, WORKBOOK, read
 
 ANSWER_KEY_FILE = Path(qlearning_key.__file__).resolve()  # the formulas of notebook 01's checks
-TIME_LIMIT = 5  # seconds: the tiny lesson's cells take a fraction of that; the endless loop costs all of it
+# seconds: the tiny lesson's cells take a fraction of a second idle but, under the suite's load on a slow hour,
+# one took more than 5 s; the endless loop costs all of it
+TIME_LIMIT = 20
 
 
 def graded_cell(source, grade_id, points):
