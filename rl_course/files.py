@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import fcntl
 import os
 import stat
 import tempfile
@@ -40,7 +39,8 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
-    _fsync(path.parent, os.O_RDONLY | os.O_DIRECTORY)  # the rename itself is recorded in the folder
+    if hasattr(os, "O_DIRECTORY"):  # the rename is recorded in the folder; Windows cannot open a folder to flush it
+        _fsync(path.parent, os.O_RDONLY | os.O_DIRECTORY)
 
 
 def _umask() -> int:
@@ -65,12 +65,40 @@ def locked(path: Path):
     lock, so neither writes back a copy that misses the other's entry.
     """
     lock_path = Path(path).with_name(Path(path).name + ".lock")
-    with open(lock_path, "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with open(lock_path, "a+b") as lock:
+        _lock(lock)
         try:
             yield
         finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+            _unlock(lock)
+
+
+try:
+    import fcntl
+except ImportError:  # Windows has no flock: msvcrt locks the lock file's first byte instead
+    fcntl = None
+    import msvcrt
+
+
+def _lock(lock) -> None:
+    if fcntl is not None:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return
+    lock.seek(0)
+    while True:
+        try:
+            msvcrt.locking(lock.fileno(), msvcrt.LK_LOCK, 1)
+            return
+        except OSError:  # still held after LK_LOCK's ten one-second tries: wait on, as flock does
+            continue
+
+
+def _unlock(lock) -> None:
+    if fcntl is not None:
+        fcntl.flock(lock, fcntl.LOCK_UN)
+        return
+    lock.seek(0)
+    msvcrt.locking(lock.fileno(), msvcrt.LK_UNLCK, 1)
 
 
 def read_torch_file(path: str | Path, device: str | torch.device = "cpu", what: str = "checkpoint",

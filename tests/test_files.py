@@ -6,6 +6,8 @@ import multiprocessing
 import os
 import shutil
 import stat
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -176,3 +178,26 @@ def test_reading_a_file_that_is_not_there_says_so(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such weights file"):
         read_torch_file(tmp_path / "nothing.pt", what="weights file")
     assert files.run_folder("x").name == "x"
+
+
+def test_the_library_imports_and_locks_without_fcntl_as_on_windows(tmp_path):
+    """Windows has neither ``fcntl`` nor ``os.O_DIRECTORY``: the library imports, writes and locks with msvcrt."""
+    code = f"""
+import os, subprocess, sys, types  # subprocess first: it takes a module named msvcrt for Windows itself
+sys.modules["fcntl"] = None  # importing it fails, as on Windows
+del os.O_DIRECTORY
+calls = []
+sys.modules["msvcrt"] = types.SimpleNamespace(LK_LOCK=1, LK_UNLCK=0,
+                                              locking=lambda fd, mode, n: calls.append((mode, n)))
+import rl_course
+from rl_course import files, pretrained
+from pathlib import Path
+target = Path({str(tmp_path)!r}) / "registry.json"
+with files.locked(target):
+    files.atomic_write(target, lambda path: path.write_text("{{}}"))
+assert calls == [(1, 1), (0, 1)], calls
+print(target.read_text())
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "{}"
