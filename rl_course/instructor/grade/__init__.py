@@ -147,7 +147,7 @@ def match(submissions: list[Submission], names: list[str]):
     for submission in submissions:
         raw, unreadable = None, None
         try:
-            raw = read_json(submission.path)
+            raw = read_json(submission)
         except NotGradable as reason:
             unreadable = str(reason)
         try:
@@ -173,7 +173,7 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
     notebooks = instructor_notebooks(instructor)
     submissions = find_submissions(paths)
     groups, graded = match(submissions, list(notebooks))
-    denied_reads = [*notebooks.values(), *(submission.path for submission in submissions)]
+    denied_reads = [*notebooks.values(), *(submission.path.resolve() for submission in submissions)]
     keys: dict[str, AnswerKey | str] = {}  # an answer key, or why its notebook cannot be read
     runs = []  # (submission, its answer key, its JSON): the submissions that run in a kernel
     for (student, name), candidates in groups.items():
@@ -199,7 +199,10 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
 
     def run(submission: Submission, key: AnswerKey, raw: dict) -> GradedNotebook:
         progress(f"grading {submission.student}/{submission.path.name}")
-        return grade_one(submission, key, raw, denied_reads, time_limit)
+        try:
+            return grade_one(submission, key, raw, denied_reads, time_limit)
+        except Exception as error:  # a defect of the grader's shows in this row, and the class is still graded
+            return not_graded(submission.student, key, f"grading failed: {type(error).__name__}: {error}")
 
     if runs:
         prepare_user_caches()

@@ -37,7 +37,8 @@ class NotGradable(Exception):
 @dataclass(frozen=True)
 class Submission:
     student: str  # the name of the folder that holds the notebook
-    path: Path
+    path: Path  # as found, links not resolved
+    inside: bool = True  # whether the file it leads to is inside the folder searched
 
 
 @dataclass(frozen=True)
@@ -50,29 +51,73 @@ class Step:
 
 
 def find_submissions(paths: list[Path]) -> list[Submission]:
-    """Each path is a notebook or a folder searched for notebooks (Jupyter's checkpoints skipped)."""
+    """Each path is a notebook or a folder searched for notebooks (Jupyter's checkpoints skipped).
+
+    A link is followed only to a file inside the folder searched: one that leads elsewhere (another
+    student's folder is inside, the answer key is not) stays a submission, which :func:`read_json`
+    then refuses to read.
+    """
     found = []
     for path in map(Path, paths):
         if path.is_dir():
             notebooks = sorted(p for p in path.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts)
-        elif path.exists():
-            notebooks = [path]
+            root = path.resolve()
+        elif path.exists() or path.is_symlink():
+            notebooks, root = [path], path.resolve().parent
         else:
             raise FileNotFoundError(f"{path}: no such notebook or folder")
-        found += [Submission(notebook.resolve().parent.name, notebook.resolve()) for notebook in notebooks]
+        found += [Submission(notebook.absolute().parent.name, notebook.absolute(),
+                             inside=notebook.resolve().is_relative_to(root)) for notebook in notebooks]
     return sorted(set(found), key=lambda s: (s.student, s.path.name))
 
 
-def read_json(path: Path) -> dict:
+def read_json(submission: Submission) -> dict:
+    """The submitted notebook's JSON, checked to have a notebook's shape; else NotGradable, with the reason."""
+    path = submission.path
+    if not submission.inside:
+        raise NotGradable(f"a link to {path.resolve()}, outside the submissions folder: not followed")
+    if path.is_dir():
+        raise NotGradable("a folder, not a notebook file")
     try:
-        raw = json.loads(path.read_bytes().decode("utf-8"))
+        data = path.read_bytes()
+    except OSError as error:  # a broken link, a file without read permission
+        raise NotGradable(f"cannot be read: {error.strerror or type(error).__name__}") from None
+    if not data.strip():
+        raise NotGradable("the file is empty")
+    try:
+        raw = json.loads(data.decode("utf-8-sig"))  # a byte-order mark, as some editors write, is no error
     except UnicodeDecodeError:
         raise NotGradable("not valid JSON: the file is not UTF-8 text") from None
     except json.JSONDecodeError as error:
         raise NotGradable(f"not valid JSON: {error}") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("cells"), list):
-        raise NotGradable("not a notebook: the JSON has no list of cells")
+    problem = notebook_shape_problem(raw)
+    if problem:
+        raise NotGradable(f"not a notebook: {problem}")
     return raw
+
+
+def notebook_shape_problem(raw) -> str | None:
+    """What in ``raw`` is not shaped as a version-4 notebook's JSON, in words; None when nothing is."""
+    if not isinstance(raw, dict):
+        return f"the JSON is a {type(raw).__name__}, not an object with a list of cells"
+    if "worksheets" in raw or raw.get("nbformat", 4) != 4:
+        return (f"nbformat {raw.get('nbformat', 3)}, where the course's notebooks are nbformat 4: open it in "
+                "JupyterLab and save it again")
+    if not isinstance(raw.get("cells"), list):
+        return "the JSON has no list of cells"
+    if not isinstance(raw.get("metadata", {}), dict):
+        return "its metadata is not an object"
+    for index, cell in enumerate(raw["cells"]):
+        if not isinstance(cell, dict):
+            return f"cell {index} is a {type(cell).__name__}, not a cell object"
+        source = cell.get("source", "")
+        if not (isinstance(source, str) or (isinstance(source, list) and all(isinstance(s, str) for s in source))):
+            return f"cell {index}'s source is neither text nor a list of lines"
+        if not isinstance(cell.get("cell_type"), str) or not isinstance(cell.get("id", ""), str):
+            return f"cell {index} has no cell_type, or an id that is not text"
+        if not isinstance(cell.get("metadata", {}), dict):
+            return f"cell {index}'s metadata is not an object"
+    return None
 
 
 def matching_name(path: Path, raw: dict | None, names: list[str]) -> str:
@@ -94,8 +139,9 @@ def read_notebook(raw: dict):
     try:
         notebook = nbformat.reads(json.dumps(raw), as_version=4)  # joins the sources' lines, upgrades old formats
         nbformat.validate(notebook)
-    except nbformat.ValidationError as error:
-        raise NotGradable(f"not a valid notebook: {str(error).splitlines()[0]}") from None
+    except Exception as error:  # nbformat's validation, or its reader meeting fields of the wrong kind
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise NotGradable(f"not a valid notebook: {reason}") from None
     return notebook
 
 
