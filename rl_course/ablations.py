@@ -24,8 +24,8 @@ import torch
 
 from rl_course import pretrained
 from rl_course.buffers import FrameReplayBuffer
+from rl_course.ddpg import deterministic_policy
 from rl_course.evaluation import estimated_and_true_values
-from rl_course.td3 import deterministic_policy
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
 HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty")

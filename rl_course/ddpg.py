@@ -33,6 +33,16 @@ def actor_loss(actor: nn.Module, critic: nn.Module, observations: torch.Tensor) 
     return -critic(observations, actor(observations)).mean()
 
 
+def deterministic_policy(actor):
+    """The policy to evaluate: ``observation -> actor's action`` as a NumPy array, no noise, no gradient."""
+    device = next(actor.parameters()).device  # the observations come as arrays, the actor may be on a GPU
+
+    def policy(observation):
+        with torch.no_grad():
+            return actor(torch.as_tensor(observation, device=device).unsqueeze(0))[0].cpu().numpy()
+    return policy
+
+
 class DDPGAgent(DDPGBaseAgent):
     """DDPG from the functions above: a critic step on the TD error, then an actor step up the critic."""
 

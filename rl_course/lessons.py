@@ -32,11 +32,26 @@ def lesson(notebook: str, name: str):
     Classes too: calling the stand-in of a class builds an instance of your class.
     """
     def stand_in(*args, **kwargs):
-        return your_definition(notebook, name)(*args, **kwargs)
+        definition = your_definition(notebook, name)
+        try:
+            return definition(*args, **kwargs)
+        except NotImplementedError as error:
+            if not _raised_in(error, notebook):  # not the TODO's stub: an error of the code it calls
+                raise
+            raise LessonNotFoundError(f"{name} is still a TODO in {notebook}.ipynb: finish it there, save that "
+                                      "notebook, and run this cell again") from None
 
     stand_in.__name__ = stand_in.__qualname__ = name
     stand_in.__doc__ = f"Your {name}, from {notebook}.ipynb (the student edition of rl_course holds no solution)."
     return stand_in
+
+
+def _raised_in(error: BaseException, notebook: str) -> bool:
+    """Whether ``error`` was raised by a line of the saved ``notebook``'s own cells (its TODO's stub)."""
+    frame = error.__traceback__
+    while frame.tb_next is not None:
+        frame = frame.tb_next
+    return frame.tb_frame.f_code.co_filename.startswith(f"{notebook}.ipynb, cell ")
 
 
 def your_definition(notebook: str, name: str):

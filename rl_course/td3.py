@@ -89,16 +89,6 @@ def vector_networks(obs_dim, action_low, action_high, hidden):
     return actor, critic1, critic2
 
 
-def deterministic_policy(actor):
-    """The policy to evaluate: ``observation -> actor's action`` as a NumPy array, no noise, no gradient."""
-    device = next(actor.parameters()).device  # the observations come as arrays, the actor may be on a GPU
-
-    def policy(observation):
-        with torch.no_grad():
-            return actor(torch.as_tensor(observation, device=device).unsqueeze(0))[0].cpu().numpy()
-    return policy
-
-
 class TD3Agent(TD3BaseAgent):
     """TD3 from the functions above; the switches turn each trick off for the ablations.
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from rl_course import check, envs, td3
+from rl_course import check, ddpg, envs, td3
 from rl_course.networks import Actor, Critic
 
 pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
@@ -15,7 +15,7 @@ pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answe
 
 def test_the_solutions_pass(capsys):
     check.vector_networks(td3.vector_networks)
-    check.deterministic_policy(td3.deterministic_policy)
+    check.deterministic_policy(ddpg.deterministic_policy)
     check.fall_penalty(envs.FallPenalty)
     assert [line[:2] for line in capsys.readouterr().out.splitlines()] == ["✔ "] * 3
 
@@ -74,7 +74,7 @@ def test_network_mistakes_are_named(mistake, phrase):
 
 def noisy(actor):
     rng = np.random.default_rng(0)
-    return lambda observation: td3.deterministic_policy(actor)(observation) + rng.normal(0, 0.1, 4).astype(np.float32)
+    return lambda observation: ddpg.deterministic_policy(actor)(observation) + rng.normal(0, 0.1, 4).astype(np.float32)
 
 
 def with_gradient(actor):
@@ -92,7 +92,7 @@ def before_the_squash(actor):
     (lambda actor: actor, r"raised"),
     (with_gradient, r"torch.no_grad\(\)"),
     (before_the_squash, "not the actor's mu"),
-    (lambda actor: (lambda observation: td3.deterministic_policy(actor)(observation)[None]), "NumPy array of shape"),
+    (lambda actor: (lambda observation: ddpg.deterministic_policy(actor)(observation)[None]), "NumPy array of shape"),
 ])
 def test_policy_mistakes_are_named(mistake, phrase):
     with pytest.raises(AssertionError, match=phrase):

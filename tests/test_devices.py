@@ -88,10 +88,10 @@ def test_the_deterministic_policy_feeds_the_actor_on_its_device():
     actor = td3.vector_networks(3, np.array([-2.0]), np.array([2.0]), [8])[0]
     seen = []
     actor.register_forward_pre_hook(lambda module, inputs: seen.append(inputs[0].device))
-    action = td3.deterministic_policy(actor)(np.zeros(3, dtype=np.float32))
+    action = ddpg.deterministic_policy(actor)(np.zeros(3, dtype=np.float32))
     assert isinstance(action, np.ndarray) and action.shape == (1,)
     with pytest.raises(NotImplementedError):  # a meta tensor's values cannot be copied back: the actor ran there
-        td3.deterministic_policy(actor.to("meta"))(np.zeros(3, dtype=np.float32))
+        ddpg.deterministic_policy(actor.to("meta"))(np.zeros(3, dtype=np.float32))
     assert seen == [torch.device("cpu"), torch.device("meta")]
 
 

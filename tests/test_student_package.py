@@ -106,7 +106,10 @@ def test_later_lessons_run_the_students_own_earlier_solutions(package, solved_wo
     for path in NOTEBOOKS[:2]:  # the workbook as released: the TODOs still raise
         nbformat.write(read(WORKBOOK / path.name), tmp_path / path.name)
     unsolved = run_in_student_edition(package, tmp_path, code)
-    assert unsolved.returncode != 0 and "NotImplementedError" in unsolved.stderr
+    assert unsolved.returncode != 0
+    assert unsolved.stderr.strip().splitlines()[-1].endswith(  # one line naming the notebook and the TODO to finish
+        "linear_epsilon is still a TODO in 01_qlearning.ipynb: finish it there, save that notebook, and run this "
+        "cell again")
     (tmp_path / "elsewhere").mkdir()  # a folder without the workbook's notebooks
     elsewhere = run_in_student_edition(package, tmp_path / "elsewhere", code)
     assert "which is not in" in elsewhere.stderr and "open the notebooks from the workbook folder" in elsewhere.stderr

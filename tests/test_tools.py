@@ -407,20 +407,26 @@ def test_show_tells_how_an_entry_was_made_and_refuses_an_unknown_one(capsys):
     assert "no pretrained entry 'pong'" in capsys.readouterr().err
 
 
-def test_a_recorded_test_is_replayed_and_a_replay_that_differs_names_its_episode(tmp_path, monkeypatch):
+def test_a_recorded_test_is_read_from_the_record_and_replayed_beside_it(tmp_path, monkeypatch):
     registry = tmp_path / "registry.json"
     registry.write_text(json.dumps({"cartpole-dqn": pretrained.entry_of("cartpole-dqn")}))
+    entries = json.loads(registry.read_text())
+    del entries["cartpole-dqn"]["test"]
+    registry.write_text(json.dumps(entries))
     monkeypatch.setattr(pretrained, "REGISTRY", registry)
     with pytest.raises(KeyError, match="evaluate cartpole-dqn --record"):
-        pretrained.recorded_test("cartpole-dqn", replay=1)
+        pretrained.recorded_test("cartpole-dqn")
     training.record_test("cartpole-dqn", episodes=2, seed=10_000)
-    record = pretrained.recorded_test("cartpole-dqn", replay=2)
+    record = pretrained.recorded_test("cartpole-dqn")
     assert record.seeds == (10_000, 10_001) and len(record.returns) == 2
     entries = json.loads(registry.read_text())
-    entries["cartpole-dqn"]["test"]["returns"][1] -= 1
+    entries["cartpole-dqn"]["test"]["returns"][1] -= 1  # as if recorded on a machine that played otherwise
     registry.write_text(json.dumps(entries))
-    assert pretrained.recorded_test("cartpole-dqn", replay=1).returns[1] == record.returns[1] - 1
-    with pytest.raises(AssertionError, match="seed 10001 scored"):
-        pretrained.recorded_test("cartpole-dqn", replay=2)
-    with pytest.raises(ValueError, match="replay must be 0 to 2"):
-        pretrained.recorded_test("cartpole-dqn", replay=3)
+    assert pretrained.recorded_test("cartpole-dqn").returns[1] == record.returns[1] - 1  # the record, not a replay
+    replayed = pretrained.replayed_test("cartpole-dqn", episodes=2).splitlines()
+    assert replayed[1].split() == ["10000", "500.00", "500.00", "500", "500"]
+    assert replayed[2].split() == ["10001", "499.00", "500.00", "500", "500"]
+    assert replayed[-1].startswith("1 of 2 games as recorded on " + entries["cartpole-dqn"]["test"]["hardware"])
+    with pytest.raises(ValueError, match="episodes must be 1 to 2"):
+        pretrained.replayed_test("cartpole-dqn", episodes=3)
+

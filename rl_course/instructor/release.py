@@ -14,7 +14,8 @@ are kept. Each edition records the instructor notebook it comes from in its
 metadata (``rl_course.notebook``), so that ``python -m rl_course.instructor.grade`` can
 match a submission to its answer key even when the student renamed the file.
 The library's student edition, without solutions, goes to ``package/``
-beside the notebooks (``rl_course.instructor.student_package``).
+beside the notebooks, and its wheel beside them, the one file a student installs
+(``rl_course.instructor.student_package``).
 """
 
 from __future__ import annotations
@@ -131,7 +132,7 @@ def student_notebook(notebook, name: str):
 
 def release(source: Path, out: Path, package: bool = True) -> list[Path]:
     """Write the student edition of every notebook in ``source`` to ``out``, and with ``package`` the
-    library's student edition to ``out/package``; return the paths written."""
+    library's student edition to ``out/package`` and its wheel to ``out``; return the paths written."""
     notebooks = sorted(Path(source).glob("*.ipynb"))
     if not notebooks:
         raise ReleaseError(f"no notebooks in {source}; pass --source with the folder of the instructor notebooks")
@@ -143,6 +144,7 @@ def release(source: Path, out: Path, package: bool = True) -> list[Path]:
         written.append(out / name)
     if package:
         written.append(student_package.write_package(notebooks, out / "package"))
+        written.append(student_package.build_wheel(out / "package", out))
     return written
 
 

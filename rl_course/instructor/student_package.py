@@ -1,7 +1,7 @@
 """The student edition of the library: ``rl_course`` without a solution, beside the workbook.
 
-    python -m rl_course.instructor.release --out workbook      # writes workbook/package too
-    pip wheel --no-deps -w dist workbook/package    # the wheel students install
+    python -m rl_course.instructor.release --out workbook   # writes workbook/package and the wheel beside it
+    pip install workbook/rl_course-<version>-py3-none-any.whl   # what a student runs, in a fresh environment
 
 Every function or class that a notebook's TODO cell defines (``td_target``,
 ``NatureCNN``, ...) is replaced, in the library module that defines it, by
@@ -16,10 +16,15 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import importlib.util
 import io
+import json
 import pickle
 import re
 import shutil
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
 import nbformat
@@ -27,6 +32,7 @@ import nbformat
 from rl_course.checks import _key
 from rl_course.instructor.lesson_index import LIBRARY, lesson_names, reference
 
+TESTING_SECTION = "# Testing the course"  # environment.txt's pins from this line on are the instructor's, not students'
 README = """# rl-course, student edition
 
 The helper library of the course's workbook. It holds no solution: where a later
@@ -78,10 +84,41 @@ def write_package(notebooks: list[Path], out: Path) -> Path:
     pyproject = (LIBRARY.parent / "pyproject.toml").read_text(encoding="utf-8")
     # the course's tests stay behind: drop their table (up to the next table, or the end)
     pyproject = re.sub(r"\n\[tool\.pytest\.ini_options\]\n(?:(?!\n\[).)*", "", pyproject, flags=re.DOTALL)
+    pyproject = re.sub(r"^# The pinned versions.*?\n^dependencies = \[.*?\]\n", pinned_dependencies(pyproject),
+                       pyproject, count=1, flags=re.DOTALL | re.MULTILINE)
     (out / "pyproject.toml").write_text(pyproject.replace('"rl_course.pretrained" = ', '"rl_course.checks" = '
                                                           '["recorded_key.pkl"]\n"rl_course.pretrained" = '))
     (out / "README.md").write_text(README)
     return package
+
+
+def build_wheel(package_source: Path, out: Path) -> Path:
+    """Build the student edition's wheel from ``package_source`` (the folder :func:`write_package` wrote) into
+    ``out``; return its path. The wheel declares the pinned packages: installing it is the whole install."""
+    flags = ["--no-build-isolation"] if importlib.util.find_spec("setuptools") else []  # builds here, no download
+    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", *flags, "--wheel-dir",
+                            str(out), str(package_source)], capture_output=True, text=True, check=False)
+    if built.returncode != 0:
+        raise RuntimeError(f"pip wheel of {package_source} failed:\n{built.stderr[-2000:]}")
+    version = tomllib.loads((package_source / "pyproject.toml").read_text(encoding="utf-8"))["project"]["version"]
+    return out / f"rl_course-{version}-py3-none-any.whl"
+
+
+def pinned_dependencies(pyproject: str) -> str:
+    """The student edition's ``dependencies``: the course's pins (environment.txt, down to its testing
+    section), and the library's own requirements that no pin names, so that one ``pip install`` of the
+    wheel sets up what the workbook needs."""
+    pins = []
+    for line in (LIBRARY.parent / "environment.txt").read_text(encoding="utf-8").splitlines():
+        if line.startswith(TESTING_SECTION):
+            break
+        if line.strip() and not line.startswith(("#", "-")):
+            pins.append(line.split("#")[0].strip())
+    pinned = {re.split(r"[\[=<>!~ ]", pin)[0].lower() for pin in pins}
+    own = tomllib.loads(pyproject)["project"]["dependencies"]
+    names = pins + [requirement for requirement in own if re.split(r"[\[=<>!~ ]", requirement)[0].lower() not in pinned]
+    return ("# The packages the workbook needs, pinned as the course's environment.txt pins them\n"
+            f"dependencies = {json.dumps(names)}\n")
 
 
 def without_hidden_tests(source: str) -> str:

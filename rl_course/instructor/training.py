@@ -188,8 +188,8 @@ TEST_GAMES = 10
 def record_test(name: str, episodes: int = TEST_GAMES, seed: int = pretrained.DEFAULT_EVALUATION_SEED) -> dict:
     """Play entry ``name``'s shipped weights on its test episodes and write them into its registry entry.
 
-    A notebook then prints the whole test from the record at every budget, and replays its first
-    episodes to show that the record is of the weights it loads (:func:`rl_course.pretrained.recorded_test`).
+    A notebook then prints the whole test from the record at every budget, and plays its first games
+    again beside it as this machine's games (:func:`rl_course.pretrained.replayed_test`).
     """
     torch.set_num_threads(pretrained.entry_of(name).get("torch_threads", 1))  # the rounding the record keeps
     result = pretrained.evaluate_pretrained(name, episodes, seed)

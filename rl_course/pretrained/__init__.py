@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rl_course import tabular, td3
+from rl_course import ddpg, tabular
 from rl_course.envs import make_atari, make_bipedal, make_carracing
 from rl_course.evaluation import Evaluation, evaluate
 from rl_course.files import DamagedFileError, read_torch_file
@@ -102,7 +102,7 @@ def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
 def network_policy(entry: dict, network: torch.nn.Module):
     """``observation -> action``: the actor of a DDPG or TD3 entry, greedy on a DQN entry's Q-network."""
     if entry["algorithm"] in ("ddpg", "td3"):
-        return td3.deterministic_policy(network)
+        return ddpg.deterministic_policy(network)
 
     def greedy(observation):
         with torch.no_grad():
@@ -142,31 +142,45 @@ def evaluate_pretrained(name: str, episodes: int, seed: int = DEFAULT_EVALUATION
     return evaluate(pretrained.make_env(), pretrained.policy(), range(seed, seed + episodes))
 
 
-def recorded_test(name: str, replay: int) -> Evaluation:
-    """The test episodes recorded when entry ``name`` was shipped, its first ``replay`` played again here.
+def recorded_test(name: str) -> Evaluation:
+    """The test episodes recorded when entry ``name`` was shipped, on the hardware ``test_hardware`` names.
 
-    Each replayed episode must score and last what the record says, so the figures printed from the
-    record are those of the weights that :func:`load` gives. A replay that differs raises an error
-    that names the episode (a CPU that rounds the network's sums otherwise can change a game).
+    The record is what a notebook prints and compares: driving a trained network is chaotic, and a
+    processor (or math library) that rounds the network's sums otherwise plays other games from the
+    same seeds. :func:`replayed_test` plays them on this machine.
     """
     entry = entry_of(name)
     if "test" not in entry:
         raise KeyError(f"{name} has no recorded test; record it with "
                        f"`python -m rl_course.pretrained evaluate {name} --record`")
-    record = Evaluation(tuple(entry["test"]["seeds"]), np.array(entry["test"]["returns"], dtype=float),
-                        np.array(entry["test"]["lengths"], dtype=int))
-    if not 0 <= replay <= len(record.seeds):
-        raise ValueError(f"replay must be 0 to {len(record.seeds)}, the recorded episodes; got {replay}")
-    if replay:
-        run = load(name)
-        replayed = evaluate(run.make_env(), run.policy(), record.seeds[:replay])
-        for i in range(replay):
-            if abs(replayed.returns[i] - record.returns[i]) > 1e-3 or replayed.lengths[i] != record.lengths[i]:
-                raise AssertionError(
-                    f"{name}: the test episode on seed {record.seeds[i]} scored {replayed.returns[i]:.2f} in "
-                    f"{replayed.lengths[i]} steps here, {record.returns[i]:.2f} in {record.lengths[i]} when "
-                    f"recorded on {entry['test']['hardware']}: this machine rounds the network's sums differently")
-    return record
+    return Evaluation(tuple(entry["test"]["seeds"]), np.array(entry["test"]["returns"], dtype=float),
+                      np.array(entry["test"]["lengths"], dtype=int))
+
+
+def test_hardware(name: str) -> str:
+    """The machine that recorded entry ``name``'s test."""
+    return entry_of(name)["test"]["hardware"]
+
+
+def replayed_test(name: str, episodes: int) -> str:
+    """The first ``episodes`` games of entry ``name``'s recorded test, played again on this machine, beside
+    the record: a table of seed, the recorded and this machine's return and length, and a closing line.
+
+    The two may differ (see :func:`recorded_test`); the weights are checked by the course's tests, on many
+    games, not by this replay.
+    """
+    record = recorded_test(name)
+    if not 1 <= episodes <= len(record.seeds):
+        raise ValueError(f"episodes must be 1 to {len(record.seeds)}, the recorded games; got {episodes}")
+    run = load(name)
+    here = evaluate(run.make_env(), run.policy(), record.seeds[:episodes])
+    lines = [f"{'seed':>8}{'recorded':>11}{'here':>10}{'steps':>8}{'here':>7}"]
+    lines += [f"{seed:>8}{record.returns[i]:>11.2f}{here.returns[i]:>10.2f}{record.lengths[i]:>8}{here.lengths[i]:>7}"
+              for i, seed in enumerate(here.seeds)]
+    same = sum(abs(here.returns[i] - record.returns[i]) < 1e-3 for i in range(episodes))
+    lines.append(f"{same} of {episodes} games as recorded on {test_hardware(name)}; the others are this "
+                 "machine's own (its rounding of the network's sums)")
+    return "\n".join(lines)
 
 
 def provenance(name: str) -> str:

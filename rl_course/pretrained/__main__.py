@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> None:
             torch.set_num_threads(pretrained.entry_of(args.name).get("torch_threads", 1))
             if args.record:
                 instructor_tool("training").record_test(args.name, args.episodes, args.seed)
-                result = pretrained.recorded_test(args.name, replay=0)
+                result = pretrained.recorded_test(args.name)
             else:
                 result = pretrained.evaluate_pretrained(args.name, args.episodes, args.seed)
             print(result.table())
