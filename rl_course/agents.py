@@ -15,6 +15,7 @@ as the uninterrupted one would have.
 from __future__ import annotations
 
 import copy
+import math
 import random
 import sys
 import time
@@ -30,11 +31,11 @@ from tqdm.auto import tqdm
 
 from rl_course.devices import default_device
 from rl_course.evaluation import Evaluation, evaluate
-from rl_course.files import DamagedFileError, atomic_write, read_torch_file
+from rl_course.files import CheckpointMismatchError, DamagedFileError, atomic_write, read_torch_file
 from rl_course.metrics import MetricsLog
 from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
-CHECKPOINT_FORMAT = 2  # 2: the exploration noise's state is saved too
+CHECKPOINT_FORMAT = 3
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -67,7 +68,12 @@ def _from_saved(value):
 
 
 class Agent(ABC):
-    """The loop around an algorithm. Subclasses fill ``self.networks`` and ``self.optimizers`` (name -> object)."""
+    """The loop around an algorithm. Subclasses fill ``self.networks`` and ``self.optimizers`` (name -> object).
+
+    ``HYPERPARAMETERS`` name the settings a checkpoint keeps: a run resumed with other values is refused.
+    """
+
+    HYPERPARAMETERS: tuple[str, ...] = ("seed",)
 
     def __init__(self, env: gym.Env, replay_buffer, seed: int, device: str | torch.device | None = None,
                  metrics: MetricsLog | None = None):
@@ -80,6 +86,7 @@ class Agent(ABC):
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
         self.total_time_step = 0
         self.episode = 0
+        self.pending_losses: dict[str, tuple[float, int]] = {}  # loss -> (sum, count) since its last logged row
         self.train_seconds = 0.0  # wall time spent training, evaluations excluded
         self.eval_seconds = 0.0  # wall time spent in the periodic evaluations
 
@@ -153,7 +160,8 @@ class Agent(ABC):
             self.total_time_step += 1
             run.count_step(reward)
             if self.total_time_step > warmup_steps and self.total_time_step % update_every == 0:
-                run.log_losses(self.update())
+                run.add_losses(self.update())
+            run.log_losses_when_due()
             run.evaluate_when_due()
             if terminated or truncated:
                 run.end_episode()
@@ -243,9 +251,11 @@ class Agent(ABC):
             "networks": {n: m.state_dict() for n, m in self.networks.items()},
             "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
             "replay_buffer": self.replay_buffer.state_dict(),
+            "hyperparameters": {name: getattr(self, name) for name in self.HYPERPARAMETERS},
             "counters": {"total_time_step": self.total_time_step, "episode": self.episode,
                          "train_seconds": self.train_seconds, "eval_seconds": self.eval_seconds},
             "metrics": {name: list(rows) for name, rows in self.metrics.history.items()},
+            "pending_losses": {name: list(pair) for name, pair in self.pending_losses.items()},
             "exploration": self.exploration_state(),
             "generators": {n: g.bit_generator.state for n, g in self.random_generators().items()},
             "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(legacy=False),
@@ -265,8 +275,9 @@ class Agent(ABC):
         """
         state = read_torch_file(path, self.device, "checkpoint", "delete it to start the run afresh")
         if state.get("format") != CHECKPOINT_FORMAT or state.get("agent") != type(self).__name__:
-            raise ValueError(f"{path} is a checkpoint of {state.get('agent')!r} (format {state.get('format')}), "
-                             f"not of this {type(self).__name__} (format {CHECKPOINT_FORMAT})")
+            raise CheckpointMismatchError(f"{path} is a checkpoint of {state.get('agent')!r} "
+                                          f"(format {state.get('format')}), not of this {type(self).__name__} "
+                                          f"(format {CHECKPOINT_FORMAT})")
         missing = sorted(set(self.resumable_state()) - set(state))
         if missing:
             raise DamagedFileError(f"{path} lacks {', '.join(missing)}; delete it to start the run afresh")
@@ -280,6 +291,11 @@ class Agent(ABC):
             raise
 
     def _restore(self, state: dict, where: str) -> None:
+        differences = [f"{name} {saved!r} there, {getattr(self, name)!r} here"
+                       for name, saved in state["hyperparameters"].items() if saved != getattr(self, name)]
+        if differences:
+            raise CheckpointMismatchError(f"{where} was trained with other hyperparameters: {'; '.join(differences)}; "
+                             "build the agent as the saved run did, or start the run afresh")
         self._load_networks(state["networks"], where, require_all=True)
         unknown = sorted(set(state["optimizers"]) ^ set(self.optimizers))
         if unknown:
@@ -292,6 +308,8 @@ class Agent(ABC):
         self.total_time_step, self.episode = counters["total_time_step"], counters["episode"]
         self.train_seconds, self.eval_seconds = counters["train_seconds"], counters["eval_seconds"]
         self.metrics.restore({name: [tuple(row) for row in rows] for name, rows in state["metrics"].items()})
+        self.pending_losses = {name: (float(total), int(count))
+                               for name, (total, count) in state["pending_losses"].items()}
         self.load_exploration_state(_from_saved(state["exploration"]))
         for name, generator in self.random_generators().items():
             generator.bit_generator.state = state["generators"][name]
@@ -320,7 +338,7 @@ def frozen_copy(network: nn.Module, *others: nn.Module):
     return targets if others else targets[0]
 
 
-LOSS_LOG_EVERY = 100  # environment steps between two logged losses: a learning step's loss alone is noise
+LOSS_LOG_EVERY = 100  # environment steps between two logged rows of losses, each the mean of the steps between
 
 
 class TrainingRun:
@@ -347,9 +365,19 @@ class TrainingRun:
         self.episode_return, self.episode_length = self.episode_return + float(reward), self.episode_length + 1
         self.bar.update(1)
 
-    def log_losses(self, losses: dict[str, float]) -> None:
-        if self.agent.total_time_step % LOSS_LOG_EVERY == 0:
-            self.agent.metrics.log(self.agent.total_time_step, **losses)
+    def add_losses(self, losses: dict[str, float]) -> None:
+        """Count one learning step's losses towards the mean that the next logged row holds."""
+        for name, value in losses.items():
+            total, count = self.agent.pending_losses.get(name, (0.0, 0))
+            self.agent.pending_losses[name] = (total + value, count + 1)
+
+    def log_losses_when_due(self) -> None:
+        """Every ``LOSS_LOG_EVERY`` steps, whatever the learning frequency: each loss's mean since the last row."""
+        agent = self.agent
+        if agent.total_time_step % LOSS_LOG_EVERY == 0 and agent.pending_losses:
+            agent.metrics.log(agent.total_time_step, **{name: total / count
+                                                        for name, (total, count) in agent.pending_losses.items()})
+            agent.pending_losses = {}
 
     def count_training(self) -> float:
         """Add the wall time since the clock last started to ``train_seconds``; return now."""
@@ -414,6 +442,8 @@ class DQNBaseAgent(Agent):
     Subclasses write ``decide_agent_actions`` and ``update_behavior_network``.
     """
 
+    HYPERPARAMETERS = ("seed", "gamma", "n_step", "batch_size", "target_update_every", "tau", "max_grad_norm")
+
     def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
                  n_step: int = 1, lr: float = 1e-4, lr_at: Callable[[int], float] | None = None,
                  batch_size: int = 32, target_update_every: int = 1000, tau: float | None = None,
@@ -438,6 +468,13 @@ class DQNBaseAgent(Agent):
         A memory of n-step transitions (``n_step``) has already summed the n rewards in between.
         """
         return self.gamma ** self.n_step
+
+    def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, **kwargs) -> MetricsLog:
+        if self.tau is None and self.target_update_every % update_every:
+            raise ValueError(f"target_update_every={self.target_update_every} is not a multiple of "
+                             f"update_every={update_every}: the target syncs on learning steps only, so it would "
+                             f"sync every {math.lcm(self.target_update_every, update_every)} steps; make it a multiple")
+        return super().train(total_steps, warmup_steps, update_every, **kwargs)
 
     def update(self) -> dict[str, float]:
         if self.lr_at is not None:  # read from the step, not a scheduler's state: a resumed run needs nothing more
@@ -477,6 +514,8 @@ class DDPGBaseAgent(DeterministicActorAgent):
     Subclasses move the targets by soft updates of rate ``tau`` in ``update_target_network``.
     """
 
+    HYPERPARAMETERS = ("seed", "gamma", "tau", "batch_size")
+
     def __init__(self, env, replay_buffer, actor: nn.Module, critic: nn.Module, noise, seed: int, *,
                  gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 1e-4, lr_critic: float = 1e-3,
                  batch_size: int = 256, device=None, metrics: MetricsLog | None = None):
@@ -505,6 +544,9 @@ class TD3BaseAgent(DeterministicActorAgent):
     ``saturation_penalty`` weighs ``td3.tanh_saturation`` in the actor's loss (0: plain TD3).
     ``noise_schedule(step)``, if given, sets the exploration noise's sigma at each episode's start.
     """
+
+    HYPERPARAMETERS = ("seed", "gamma", "tau", "batch_size", "policy_delay", "target_noise", "noise_clip",
+                       "saturation_penalty")
 
     def __init__(self, env, replay_buffer, actor: nn.Module, critic1: nn.Module, critic2: nn.Module, noise,
                  seed: int, *, gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 3e-4,

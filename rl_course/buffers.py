@@ -16,6 +16,7 @@ import psutil
 import torch
 
 from rl_course.devices import default_device
+from rl_course.files import CheckpointMismatchError
 
 # rounds of redrawing a batch's unusable slots before sampling lists the usable ones: each try draws a
 # usable slot with probability (usable transitions) / (slots held), so needing more means almost none is
@@ -40,7 +41,13 @@ class Batch:
 
 
 class Resumable:
-    """``state_dict`` / ``load_state_dict`` of a buffer: its arrays and ring position, for checkpoints."""
+    """``state_dict`` / ``load_state_dict`` of a buffer: its arrays and ring position, for checkpoints.
+
+    ``SETTINGS`` are what the buffer was built with; a state saved with other settings is refused,
+    naming each difference, rather than taken over by a buffer the run now builds otherwise.
+    """
+
+    SETTINGS: tuple[str, ...] = ()
 
     def state_dict(self) -> dict:
         return {name: value for name, value in vars(self).items() if name != "device"}
@@ -52,12 +59,23 @@ class Resumable:
         if unknown or missing:
             raise KeyError(f"a {type(self).__name__} state has {sorted(mine)}; this one lacks {missing} "
                            f"and has {unknown} besides")
+        differences = [f"{name} {_plain(state[name])} there, {_plain(mine[name])} here" for name in self.SETTINGS
+                       if _plain(state[name]) != _plain(mine[name])]
+        if differences:
+            raise CheckpointMismatchError(f"the saved {type(self).__name__} was built otherwise: "
+                                          f"{'; '.join(differences)}; build it as the saved run did, or start "
+                                          "the run afresh")
         for name, value in state.items():
             if isinstance(mine[name], np.ndarray) and np.shape(value) != mine[name].shape:
                 raise ValueError(f"{name}: this buffer has shape {mine[name].shape}, the state {np.shape(value)}; "
                                  "build the buffer with the capacity and shapes of the saved one")
         for name, value in state.items():
             setattr(self, name, value)
+
+
+def _plain(value):
+    """A setting as saved and compared: tuples and lists alike (a checkpoint may turn one into the other)."""
+    return list(value) if isinstance(value, (tuple, list)) else value
 
 
 def ensure_memory_for(n_bytes: int, what: str) -> None:
@@ -68,11 +86,24 @@ def ensure_memory_for(n_bytes: int, what: str) -> None:
                           "of memory is free; lower its capacity")
 
 
+def check_action(action, shape: tuple, dtype: np.dtype) -> None:
+    """Refuse an action the memory cannot store as it is: of another shape, or a continuous action where
+    the memory holds integers (a discrete space's), which storing would truncate."""
+    if np.shape(action) != shape:
+        raise ValueError(f"actions must have shape {shape}, got {np.shape(action)}")
+    if np.issubdtype(dtype, np.integer) and not np.issubdtype(np.asarray(action).dtype, np.integer):
+        raise TypeError(f"this memory stores {dtype} actions, a discrete space's; got {np.asarray(action).dtype} "
+                        "(continuous actions): build it with action_dtype=np.float32")
+
+
 class ReplayBuffer(Resumable):
     """A ring of the last ``capacity`` transitions with vector observations.
 
-    Arrays are allocated once; dtypes are kept (uint8 stays uint8 until the network).
+    Arrays are allocated once; dtypes are kept (uint8 stays uint8 until the network). Actions are
+    stored as ``action_dtype``: int64, a discrete space's, unless told otherwise (float32 for continuous ones).
     """
+
+    SETTINGS = ("capacity", "observation_shape", "action_shape")
 
     def __init__(self, capacity: int, observation_shape: tuple, action_shape: tuple = (),
                  observation_dtype=np.float32, action_dtype=np.int64, device: str | torch.device | None = None):
@@ -99,8 +130,7 @@ class ReplayBuffer(Resumable):
         if observation.shape != self.observation_shape or next_observation.shape != self.observation_shape:
             raise ValueError(f"observations must have shape {self.observation_shape}, got "
                              f"{observation.shape} and {next_observation.shape}")
-        if np.shape(action) != self.action_shape:
-            raise ValueError(f"actions must have shape {self.action_shape}, got {np.shape(action)}")
+        check_action(action, self.action_shape, self.actions.dtype)
         i = self.position
         self.observations[i], self.next_observations[i] = observation, next_observation
         self.actions[i], self.rewards[i] = action, reward
@@ -163,6 +193,8 @@ class FrameReplayBuffer(Resumable):
     bootstrapped sample is exactly n steps long.
     """
 
+    SETTINGS = ("capacity", "frame_shape", "stack_size", "action_shape", "n_step", "gamma")
+
     def __init__(self, capacity: int, frame_shape: tuple = (84, 84), stack_size: int = 4, action_shape: tuple = (),
                  action_dtype=np.int64, device: str | torch.device | None = None, n_step: int = 1, gamma: float = 0.99):
         if capacity <= stack_size:
@@ -210,8 +242,7 @@ class FrameReplayBuffer(Resumable):
         if np.shape(observation) != expected or np.shape(next_observation) != expected:
             raise ValueError(f"observations must be frame stacks of shape {expected}, got "
                              f"{np.shape(observation)} and {np.shape(next_observation)}")
-        if np.shape(action) != self.action_shape:
-            raise ValueError(f"actions must have shape {self.action_shape}, got {np.shape(action)}")
+        check_action(action, self.action_shape, self.actions.dtype)
         if self.current_episode_start < 0:  # first transition of an episode: keep the reset frame too
             self.current_episode_start = self.frames_written
             self._write(observation[-1], None)

@@ -16,6 +16,10 @@ class DamagedFileError(ValueError):
     """A file that exists but cannot be read back (truncated, empty, garbled); the message says what to do."""
 
 
+class CheckpointMismatchError(ValueError):
+    """A readable checkpoint of another run: another agent, or other hyperparameters; the message names them."""
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Call ``write(temporary_path)``, then rename the result onto ``path``, durably.
 

@@ -371,3 +371,34 @@ def test_td3_noise_decays_over_the_last_part_of_the_run_episode_by_episode():
     assert [sigma for _, sigma in sigmas] == pytest.approx([0.1, 0.1, 0.1, 0.084, 0.052, 0.02])
     with pytest.raises(ValueError, match="needs both noise_sigma_end and noise_decay_from"):
         td3.build_td3_agent(gym.make("Pendulum-v1"), small_td3_hyperparameters(noise_sigma_end=0.02), 1000, seed=0)
+
+
+def test_a_hard_sync_that_is_no_multiple_of_the_learning_step_is_refused():
+    agent = make_dqn()  # syncs every 50 steps
+    with pytest.raises(ValueError, match="target_update_every=50 is not a multiple of update_every=3.*every 150 steps"):
+        agent.train(200, warmup_steps=50, update_every=3, progress=False)
+    agent.train(200, warmup_steps=50, update_every=5, progress=False)
+
+
+def test_a_checkpoint_of_other_hyperparameters_is_refused_naming_each(tmp_path):
+    agent = make_dqn()
+    agent.train(150, warmup_steps=100, progress=False)
+    agent.save_checkpoint(tmp_path / "run.pt")
+    changed = make_dqn()
+    changed.gamma, changed.batch_size = 0.9, 32  # as a registry edited between two sessions would build it
+    with pytest.raises(ValueError, match="other hyperparameters: gamma 0.99 there, 0.9 here; batch_size 16 there, "
+                                         "32 here"):
+        changed.load_checkpoint(tmp_path / "run.pt")
+    assert changed.total_time_step == 0
+
+
+def test_losses_are_logged_as_their_mean_over_each_interval_whatever_the_learning_frequency(monkeypatch):
+    agent = make_dqn()
+    losses = iter(range(1, 1000))
+    monkeypatch.setattr(agent, "update_behavior_network", lambda: {"loss": float(next(losses))})
+    agent.target_update_every = 300
+    agent.train(700, warmup_steps=100, update_every=3, progress=False)  # learning steps at 102, 105, ...
+    steps, logged = agent.metrics.series("loss")
+    assert list(steps) == [200, 300, 400, 500, 600, 700]  # every interval, not only where 100 and 3 meet
+    # the steps 102..198 are the first 33 learning steps, losses 1..33: their mean is 17
+    assert logged[0] == 17.0 and logged[1] == np.mean(range(34, 68))  # 201..300: 34 learning steps

@@ -53,7 +53,7 @@ def test_replay_buffer_state_round_trips():
     restored = ReplayBuffer(4, (1,))
     restored.load_state_dict(buffer.state_dict())
     assert all(np.array_equal(a, b) for a, b in zip(buffer.state_dict().values(), restored.state_dict().values()))
-    with pytest.raises(ValueError, match="capacity and shapes of the saved one"):
+    with pytest.raises(ValueError, match="built otherwise: capacity 4 there, 8 here"):
         ReplayBuffer(8, (1,)).load_state_dict(buffer.state_dict())
 
 
@@ -287,3 +287,23 @@ def test_a_buffer_with_few_sampleable_transitions_still_samples_only_those():
     with finished_within(10):
         batch = buffer.sample(64, np.random.default_rng(1))
     assert set(batch.actions.tolist()) == {0, 1, 2} and batch.rewards.shape == (64,)
+
+
+def test_a_memory_of_discrete_actions_refuses_a_continuous_action_instead_of_truncating_it():
+    for memory, observation in [(ReplayBuffer(4, (3,), (2,)), np.zeros(3)),
+                                (FrameReplayBuffer(10, (2, 2), 2, action_shape=(2,)), np.zeros((2, 2, 2)))]:
+        with pytest.raises(TypeError, match="build it with action_dtype=np.float32"):
+            memory.add(observation, np.array([0.7, -0.3], dtype=np.float32), 1.0, observation, False, False)
+        assert len(memory) == 0
+        memory.add(observation, np.array([1, 0]), 1.0, observation, False, False)  # discrete actions still go in
+        assert len(memory) == 1
+
+
+def test_a_saved_memory_built_otherwise_is_refused_naming_each_difference():
+    saved = FrameReplayBuffer(10, (2, 2), 2, n_step=3, gamma=0.9)
+    saved.add(np.zeros((2, 2, 2)), 1, 1.0, np.ones((2, 2, 2)), False, False)
+    fresh = FrameReplayBuffer(10, (2, 2), 2, n_step=1, gamma=0.99)
+    with pytest.raises(ValueError, match=r"n_step 3 there, 1 here; gamma 0.9 there, 0.99 here"):
+        fresh.load_state_dict(saved.state_dict())
+    assert len(fresh) == 0 and fresh.n_step == 1  # left as it was
+    FrameReplayBuffer(10, (2, 2), 2, n_step=3, gamma=0.9).load_state_dict(saved.state_dict())

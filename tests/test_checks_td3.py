@@ -196,6 +196,7 @@ class UpdateWith(td3.TD3Agent):
     delay = None  # the policy delay written in, instead of self.update_freq
     target_critics = True  # False: the online critics in the target
     target_actor = True  # False: the online actor chooses the next actions
+    online_actor_unsmoothed = False  # with target_smoothing False: the online actor chooses the next actions
     next_actions_in = "next_observations"  # "observations": the next actions chosen in the current states
     saturation_on = "observations"  # "next_observations": the saturation penalty on the next states
     actor_first = False  # the actor's step before the critics'
@@ -208,6 +209,8 @@ class UpdateWith(td3.TD3Agent):
         if self.actor_first:
             self.actor_step(batch)
         chooser = self.target_actor_net if self.target_actor else self.actor_net
+        if self.online_actor_unsmoothed and not self.target_smoothing:
+            chooser = self.actor_net
         with torch.no_grad():
             if self.target_smoothing or not self.heeds_target_smoothing:
                 next_actions = td3.smoothed_target_action(chooser, getattr(batch, self.next_actions_in), target_noise,
@@ -254,12 +257,15 @@ def test_update_with_no_switch_is_right(capsys):
     (CriticOnce, "critic_net2 did not change at step 1"),
     (Unsmoothed, "critic_net1 differs from TD3's; the critics learn from the clipped double-Q target with smoothed"),
     (update_with(heeds_twin_q=False), "with twin_q = False: critic_net2 changed at step 1"),
-    (update_with(second_target_when_single=True), "with twin_q = False: after step 2, critic_net1 differs from TD3's; "
+    (update_with(second_target_when_single=True), "with twin_q = False: after step 1, critic_net1 differs from TD3's; "
                                                   "with twin_q = False the target uses target critic 1"),
     (update_with(heeds_target_smoothing=False), "with target_smoothing = False: after step 2, critic_net1 differs"),
     (update_with(delay=2), "with update_freq = 3: the actor changed at step 2, with update_freq 3"),
-    (update_with(target_critics=False), "after step 2, critic_net1 differs from TD3's; the critics learn"),
+    (update_with(target_critics=False), "after step 1, critic_net2 differs from TD3's; the critics learn"),
     (update_with(target_actor=False), "critic_net1 differs from TD3's; the critics learn"),
+    (update_with(online_actor_unsmoothed=True), "with target_smoothing = False: after step 2, critic_net1 differs "
+                                                "from TD3's; with target_smoothing = False the next actions are the "
+                                                "target actor's"),
     (update_with(next_actions_in="observations"), "differs from TD3's; the critics learn"),
     (update_with(saturation_on="next_observations"), "actor_net differs from TD3's; the actor climbs critic 1"),
     (update_with(actor_first=True), "actor_net differs from TD3's; the actor climbs critic 1"),

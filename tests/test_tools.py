@@ -430,3 +430,18 @@ def test_a_recorded_test_is_read_from_the_record_and_replayed_beside_it(tmp_path
     with pytest.raises(ValueError, match="episodes must be 1 to 2"):
         pretrained.replayed_test("cartpole-dqn", episodes=3)
 
+
+
+def test_the_pretrained_command_answers_a_users_mistake_in_one_line_and_a_codes_with_its_traceback(capsys,
+                                                                                                monkeypatch):
+    with pytest.raises(SystemExit) as stopped:
+        pretrained_command.main(["evaluate", "no-such-entry"])
+    assert stopped.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "error: no pretrained entry 'no-such-entry'; known: " + ", ".join(sorted(pretrained.registry()))]
+
+    def broken(name):  # a defect of the code, not the user's: a KeyError deep inside, without arguments
+        raise KeyError
+    monkeypatch.setattr(pretrained, "provenance", broken)
+    with pytest.raises(KeyError):
+        pretrained_command.main(["show", "cartpole-dqn"])

@@ -160,9 +160,17 @@ def small_agent(agent_class, seed: int, policy_delay: int = 2):
     for transition in random_transitions(seed):
         buffer.add(*transition)
     # none of the hyperparameters at TD3BaseAgent's default, so that a value written into the update shows
-    return agent_class(env, buffer, actor, *critics, noise.GaussianNoise(1, 0.1, seed), seed, batch_size=32,
-                       policy_delay=policy_delay, lr_actor=1e-2, lr_critic=1e-2, saturation_penalty=0.5, gamma=0.9,
-                       target_noise=0.3, noise_clip=0.4)
+    agent = agent_class(env, buffer, actor, *critics, noise.GaussianNoise(1, 0.1, seed), seed, batch_size=32,
+                        policy_delay=policy_delay, lr_actor=1e-2, lr_critic=1e-2, saturation_penalty=0.5, gamma=0.9,
+                        target_noise=0.3, noise_clip=0.4)
+    # each target apart from its online network from the first update on: a target computed with the wrong
+    # one of the two then differs at once, in every setting (copies would drift apart only by tau a step)
+    generator = torch.Generator().manual_seed(seed + 1)
+    with torch.no_grad():
+        for name in ("target_actor_net", "target_critic_net1", "target_critic_net2"):
+            for parameter in agent.networks[name].parameters():
+                parameter.add_(0.3 * torch.randn(parameter.shape, generator=generator))
+    return agent
 
 
 def parameters_of(agent) -> dict[str, np.ndarray]:

@@ -110,6 +110,10 @@ def network_policy(entry: dict, network: torch.nn.Module):
     return greedy
 
 
+class UnknownEntryError(KeyError):
+    """No registry entry of that name; the message lists the known ones."""
+
+
 def registry() -> dict:
     return json.loads(REGISTRY.read_text(encoding="utf-8"))
 
@@ -117,7 +121,7 @@ def registry() -> dict:
 def entry_of(name: str) -> dict:
     entries = registry()
     if name not in entries:
-        raise KeyError(f"no pretrained entry {name!r}; known: {', '.join(sorted(entries))}")
+        raise UnknownEntryError(f"no pretrained entry {name!r}; known: {', '.join(sorted(entries))}")
     return entries[name]
 
 

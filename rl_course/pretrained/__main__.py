@@ -10,6 +10,7 @@ import torch
 
 from rl_course import pretrained
 from rl_course.arguments import non_negative_int, positive_int
+from rl_course.files import CheckpointMismatchError, DamagedFileError
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -59,8 +60,17 @@ def main(argv: list[str] | None = None) -> None:
         else:
             entry = instructor_tool("training").train(args.name, args.checkpoint_dir)
             print(f"trained {args.name} in {entry['wall_time_s']} s on {entry['hardware']}")
-    except (KeyError, ValueError, FileNotFoundError) as error:  # a wrong name, entry or file: one line, no traceback
-        parser.exit(2, f"error: {error.args[0]}\n")
+    except USER_MISTAKES as error:  # the user's to mend, in one line; any other error is the code's: its traceback
+        parser.exit(2, f"error: {error.args[0] if error.args else type(error).__name__}\n")
+
+
+class MissingToolError(LookupError):
+    """An instructor's tool asked of the student edition, which leaves them out."""
+
+
+# a wrong entry name, a missing or damaged file, a checkpoint of another run, a tool this edition lacks
+USER_MISTAKES = (pretrained.UnknownEntryError, FileNotFoundError, DamagedFileError, CheckpointMismatchError,
+                 MissingToolError)
 
 
 def instructor_tool(name: str):
@@ -70,8 +80,8 @@ def instructor_tool(name: str):
     except ModuleNotFoundError as error:
         if not (error.name or "").startswith("rl_course.instructor"):
             raise
-        raise ValueError("training the shipped runs is an instructor's tool, which the student edition leaves out; "
-                         "run it from a clone of the course") from None
+        raise MissingToolError("training the shipped runs is an instructor's tool, which the student edition leaves "
+                               "out; run it from a clone of the course") from None
 
 
 if __name__ == "__main__":
