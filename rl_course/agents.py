@@ -33,6 +33,7 @@ from rl_course.devices import default_device
 from rl_course.evaluation import Evaluation, evaluate
 from rl_course.files import CheckpointMismatchError, DamagedFileError, atomic_write, read_torch_file
 from rl_course.metrics import MetricsLog
+from rl_course.networks import one_learning_step
 from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
 CHECKPOINT_FORMAT = 3
@@ -456,7 +457,7 @@ class DQNBaseAgent(Agent):
         self.target_update_every, self.tau, self.max_grad_norm = target_update_every, tau, max_grad_norm
         self.q_net = q_net.to(self.device)
         self.target_q_net = frozen_copy(self.q_net)
-        # fused Adam: one kernel per step instead of one per tensor (half the optimiser's time on a CPU)
+        # fused Adam: one kernel per step for all tensors, where a small network's step is mostly per-kernel overhead
         self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=lr, eps=adam_eps, fused=True)
         self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
         self.optimizers = {"q_net": self.optimizer}
@@ -566,7 +567,7 @@ class TD3BaseAgent(DeterministicActorAgent):
         # copied together: a pixel actor on critic 1's encoder gets target critic 1's as its target's encoder
         self.target_actor_net, self.target_critic_net1, self.target_critic_net2 = frozen_copy(
             self.actor_net, self.critic_net1, self.critic_net2)
-        # fused Adam: one kernel per step instead of a dozen per tensor, a third of TD3's update time on a CPU
+        # fused Adam: one kernel per step for all tensors; three optimisers step in every TD3 update
         self.actor_opt = torch.optim.Adam(parameters_not_in(self.actor_net, self.critic_net1, self.critic_net2),
                                           lr=lr_actor, fused=True)
         self.critic_opt1 = torch.optim.Adam(self.critic_net1.parameters(), lr=lr_critic, fused=True)
@@ -593,6 +594,10 @@ class TD3BaseAgent(DeterministicActorAgent):
     @update_freq.setter
     def update_freq(self, delay: int) -> None:
         self.policy_delay = delay
+
+    def update(self) -> dict[str, float]:
+        with one_learning_step():  # the actor and critic 1 encode a batch once (rl_course.networks)
+            return super().update()
 
     def update_target_network(self) -> None:
         if self.total_time_step % self.policy_delay == 0:

@@ -43,9 +43,35 @@ def check_input(x: torch.Tensor, shape: tuple, who: str) -> None:
                          f"{tuple(x.shape)}; add the batch dimension with x.unsqueeze(0) for a single input")
 
 
-# the uint8 stacks frames_to_unit_range converted last, with their version and the result: a TD3 learning step
-# hands one batch's observations and next observations to five to eight encoders, converted once each
-_converted: list[tuple[torch.Tensor, int, torch.Tensor]] = []
+# What the networks of one learning step share (one_learning_step): each encoder's last frames, their state and
+# its features, and the uint8 stacks last converted with their version and the result (a TD3 learning step hands
+# one batch's observations and next observations to five to eight encoders). None outside a learning step, so
+# acting, evaluating and every write of the weights between steps meet networks that encode their input afresh.
+_last_encoded: weakref.WeakKeyDictionary | None = None
+_converted: list[tuple[torch.Tensor, int, torch.Tensor]] | None = None
+_sharing = True  # nothing_remembered() turns it off
+# an optimiser's step inside a learning step forgets the encodings: fused Adam counts no new version
+register_optimizer_step_post_hook(lambda optimizer, args, kwargs: _last_encoded is not None and _last_encoded.clear())
+
+
+@contextmanager
+def one_learning_step():
+    """Inside the block the networks of one learning step share what they computed on the same input with the
+    same weights (:class:`PixelInput`, :func:`frames_to_unit_range`); leaving it forgets all of it.
+
+    Within a step the weights change only through the optimisers' steps, which forget too; whatever writes
+    the weights between steps (a soft update, ``load_state_dict``, a write through ``.data``) cannot meet a
+    remembered encoding, since none outlives its step.
+    """
+    global _last_encoded, _converted
+    if not _sharing or _last_encoded is not None:  # turned off, or inside a step already
+        yield
+        return
+    _last_encoded, _converted = weakref.WeakKeyDictionary(), []
+    try:
+        yield
+    finally:
+        _last_encoded, _converted = None, None
 
 
 def batch_layout(stacks: torch.Tensor) -> torch.Tensor:
@@ -65,9 +91,12 @@ def batch_layout(stacks: torch.Tensor) -> torch.Tensor:
 def frames_to_unit_range(frames: torch.Tensor) -> torch.Tensor:
     """uint8 frames 0..255 -> float32 in [0, 1], a batch in :func:`batch_layout`; float frames must be in [0, 1].
 
-    The same uint8 tensor, unchanged since (its ``_version``), gets the same result back without a new
-    conversion: one of the last two converted is held, so its identity cannot pass to another tensor.
+    Within :func:`one_learning_step`, the same uint8 tensor, unchanged since (its ``_version``), gets the same
+    result back without a new conversion: one of the last two converted is held, so its identity cannot pass to
+    another tensor.
     """
+    if frames.dtype == torch.uint8 and _converted is None:
+        return batch_layout(frames.float() / 255.0)
     if frames.dtype == torch.uint8:
         for source, version, converted in _converted:
             if source is frames and version == frames._version:
@@ -186,9 +215,9 @@ def pixel_encoder(stack_size: int) -> nn.Sequential:
     ``(batch, 50)``, ReLU between the convolutions.
 
     Smaller than the Nature CNN because TD3 runs an encoder in each of six
-    networks (actor, two critics, a target of each) at every learning step: on a
-    CPU a TD3 learning step with it costs about a third of one with the Nature
-    CNN on 84x84 frames (and 512 units after it). The trunk (Yarats et al.'s
+    networks (actor, two critics, a target of each) at every learning step, and
+    64x64 frames with fewer filters cost a fraction of the Nature CNN's 84x84 ones
+    (and its 512 units after them). The trunk (Yarats et al.'s
     SAC-AE and DrQ) bounds and normalises the features, so the critic's 3 action
     inputs join 50 features of a known scale rather than 1,152 unbounded ones.
     """
@@ -198,34 +227,16 @@ def pixel_encoder(stack_size: int) -> nn.Sequential:
                          nn.Tanh())
 
 
-# encoder -> (its last frames, their and its weights' versions and modes, the features); kept beside the
-# encoder, not in it, so that copying a network (a target network) copies no features
-_last_encoded: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-# every optimiser's step forgets them all: fused Adam changes the weights without counting a new version
-register_optimizer_step_post_hook(lambda optimizer, args, kwargs: _last_encoded.clear())
-
-
-class _KeepsNothing(dict):
-    def __setitem__(self, key, value):
-        pass
-
-
-class _ListKeepsNothing(list):
-    def __setitem__(self, key, value):
-        pass
-
-
 @contextmanager
 def nothing_remembered():
-    """Inside the block every encoder encodes, and every conversion converts, its input itself:
-    the way to time the memories above, or to show that they change no value."""
-    global _last_encoded, _converted
-    remembered, converted = _last_encoded, _converted
-    _last_encoded, _converted = _KeepsNothing(), _ListKeepsNothing()
+    """Inside the block every encoder encodes, and every conversion converts, its input itself, learning steps
+    included: the way to time what :func:`one_learning_step` shares, or to show that it changes no value."""
+    global _sharing
+    sharing, _sharing = _sharing, False
     try:
         yield
     finally:
-        _last_encoded, _converted = remembered, converted
+        _sharing = sharing
 
 
 def _forgetting(encoder: nn.Module):
@@ -234,7 +245,7 @@ def _forgetting(encoder: nn.Module):
 
     def forget(gradient: torch.Tensor) -> None:
         alive = reference()
-        if alive is not None:
+        if alive is not None and _last_encoded is not None:
             _last_encoded.pop(alive, None)
     return forget
 
@@ -242,15 +253,18 @@ def _forgetting(encoder: nn.Module):
 class PixelInput:
     """For the pixel actor and critic: frames go through ``pixel_encoder`` before the MLP.
 
-    An encoder remembers its last input and features: the actor, which reads critic 1's
-    encoder, and critic 1 itself encode the same observations with the same weights in TD3's
-    actor step (three times, with the saturation penalty), so they are encoded once. A change
-    of the frames or of a weight (a soft update: their ``_version``; any optimiser's step), of
-    gradient mode or of train/eval mode, or a backward pass through the features, encodes afresh.
+    Within :func:`one_learning_step`, an encoder remembers its last input and features: the
+    actor, which reads critic 1's encoder, and critic 1 itself encode the same observations with
+    the same weights in TD3's actor step (three times, with the saturation penalty), so they are
+    encoded once. A change of the frames or of a weight (their ``_version``; any optimiser's
+    step), of gradient mode or of train/eval mode, or a backward pass through the features,
+    encodes afresh; outside a learning step nothing is remembered.
     """
 
     def encode(self, frames: torch.Tensor) -> torch.Tensor:
         check_input(frames, self.input_shape, type(self).__name__)
+        if _last_encoded is None:
+            return self.encoder(frames_to_unit_range(frames))
         state = (frames._version, tuple(p._version for p in self.encoder.parameters()), torch.is_grad_enabled(),
                  self.encoder.training)
         last = _last_encoded.get(self.encoder)

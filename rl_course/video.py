@@ -20,7 +20,7 @@ import numpy as np
 from IPython.display import HTML, Image
 from PIL import Image as PILImage
 
-PALETTE_COLORS = 64  # one palette for the whole episode: a third of the size of full colour, sharp edges kept
+PALETTE_COLORS = 64  # one palette for the whole episode: small files, and the game's flat colours keep sharp edges
 
 
 def record_episode(env: gym.Env, policy: Callable, seed: int, max_steps: int | None = None) -> list[np.ndarray]:

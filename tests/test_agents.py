@@ -375,7 +375,7 @@ def test_td3_noise_decays_over_the_last_part_of_the_run_episode_by_episode():
 
 def test_a_hard_sync_that_is_no_multiple_of_the_learning_step_is_refused():
     agent = make_dqn()  # syncs every 50 steps
-    with pytest.raises(ValueError, match="target_update_every=50 is not a multiple of update_every=3.*every 150 steps"):
+    with pytest.raises(ValueError, match=r"target_update_every=50 is not a multiple of update_every=3.*every 150"):
         agent.train(200, warmup_steps=50, update_every=3, progress=False)
     agent.train(200, warmup_steps=50, update_every=5, progress=False)
 
@@ -386,8 +386,8 @@ def test_a_checkpoint_of_other_hyperparameters_is_refused_naming_each(tmp_path):
     agent.save_checkpoint(tmp_path / "run.pt")
     changed = make_dqn()
     changed.gamma, changed.batch_size = 0.9, 32  # as a registry edited between two sessions would build it
-    with pytest.raises(ValueError, match="other hyperparameters: gamma 0.99 there, 0.9 here; batch_size 16 there, "
-                                         "32 here"):
+    with pytest.raises(ValueError, match=r"other hyperparameters: gamma 0\.99 there, 0\.9 here; batch_size 16 there, "
+                                         r"32 here"):
         changed.load_checkpoint(tmp_path / "run.pt")
     assert changed.total_time_step == 0
 

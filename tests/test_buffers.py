@@ -292,7 +292,7 @@ def test_a_buffer_with_few_sampleable_transitions_still_samples_only_those():
 def test_a_memory_of_discrete_actions_refuses_a_continuous_action_instead_of_truncating_it():
     for memory, observation in [(ReplayBuffer(4, (3,), (2,)), np.zeros(3)),
                                 (FrameReplayBuffer(10, (2, 2), 2, action_shape=(2,)), np.zeros((2, 2, 2)))]:
-        with pytest.raises(TypeError, match="build it with action_dtype=np.float32"):
+        with pytest.raises(TypeError, match=r"build it with action_dtype=np\.float32"):
             memory.add(observation, np.array([0.7, -0.3], dtype=np.float32), 1.0, observation, False, False)
         assert len(memory) == 0
         memory.add(observation, np.array([1, 0]), 1.0, observation, False, False)  # discrete actions still go in

@@ -138,24 +138,67 @@ def test_remembered_encodings_and_conversions_change_no_learned_value():
     assert all(torch.equal(weights[True][key], weights[False][key]) for key in weights[True])
 
 
-def test_an_encoding_is_not_reused_after_the_frames_or_the_weights_change():
+def test_within_a_learning_step_an_encoding_is_not_reused_after_the_frames_or_the_weights_change():
+    from rl_course.networks import one_learning_step
     torch.manual_seed(0)
     critic = PixelCritic(3)
     frames = torch.randint(0, 256, (2, 4, 64, 64), dtype=torch.uint8)
-    first = critic.encode(frames)
-    assert critic.encode(frames) is first
-    frames[0, 0, 0, 0] += 1  # the frames changed in place
-    second = critic.encode(frames)
-    assert second is not first
+    with one_learning_step():
+        first = critic.encode(frames)
+        assert critic.encode(frames) is first
+        frames[0, 0, 0, 0] += 1  # the frames changed in place
+        second = critic.encode(frames)
+        assert second is not first
+        with torch.no_grad():
+            critic.encoder[0].weight.mul_(1.01)  # a soft update's kind of change
+        assert critic.encode(frames) is not second
+        optimizer = torch.optim.Adam(critic.parameters(), fused=True)  # fused Adam counts no new version
+        third = critic.encode(frames)
+        critic(frames, torch.zeros(2, 3)).sum().backward()
+        optimizer.step()
+        assert critic.encode(frames) is not third
+        assert critic.encode(frames.clone()) is not critic.encode(frames)  # another tensor, equal or not
+    assert critic.encode(frames) is not critic.encode(frames)  # outside a learning step nothing is remembered
+
+
+def _write_through_data(network, source):
+    for parameter, new in zip(network.parameters(), source.parameters()):
+        parameter.data = new.data.clone()  # no version counted: what older soft-update code does
+
+
+def _write_through_data_in_place(network, source):
+    for parameter, new in zip(network.parameters(), source.parameters()):
+        parameter.data.copy_(new.data)
+
+
+def _write_in_place_without_gradient(network, source):
     with torch.no_grad():
-        critic.encoder[0].weight.mul_(1.01)  # a soft update's kind of change
-    assert critic.encode(frames) is not second
-    optimizer = torch.optim.Adam(critic.parameters(), fused=True)  # fused Adam counts no new version
-    third = critic.encode(frames)
-    critic(frames, torch.zeros(2, 3)).sum().backward()
-    optimizer.step()
-    assert critic.encode(frames) is not third
-    assert critic.encode(frames.clone()) is not critic.encode(frames)  # another tensor, equal or not
+        for parameter, new in zip(network.parameters(), source.parameters()):
+            parameter.copy_(new)
+
+
+def _write_by_state_dict(network, source):
+    network.load_state_dict(source.state_dict())
+
+
+def _write_by_vector(network, source):
+    torch.nn.utils.vector_to_parameters(torch.nn.utils.parameters_to_vector(source.parameters()).detach(),
+                                        network.parameters())
+
+
+@pytest.mark.parametrize("write", [_write_through_data, _write_through_data_in_place, _write_in_place_without_gradient,
+                                   _write_by_state_dict, _write_by_vector])
+def test_weights_written_between_learning_steps_any_way_are_the_ones_the_next_step_encodes_with(write):
+    from rl_course.networks import one_learning_step
+    torch.manual_seed(0)
+    critic, other = PixelCritic(3), PixelCritic(3)
+    frames = torch.randint(0, 256, (2, 4, 64, 64), dtype=torch.uint8)
+    with one_learning_step():
+        before = critic.encode(frames)
+    write(critic, other)
+    with one_learning_step():
+        after = critic.encode(frames)
+    assert torch.equal(after, other.encode(frames)) and not torch.equal(after, before)
 
 
 def test_an_encoding_is_not_reused_after_a_backward_pass_through_it():
