@@ -540,20 +540,21 @@ class TD3BaseAgent(DeterministicActorAgent):
     each, optimisers ``actor_opt``, ``critic_opt1``, ``critic_opt2``. The
     targets follow by soft updates every ``policy_delay`` steps (the delayed
     policy update); ``update_behavior_network`` updates the critics every call
-    and the actor only when ``self.total_time_step % self.update_freq == 0``
-    (``update_freq``: the lab's name for ``policy_delay``).
+    and the actor only when ``self.total_time_step % self.policy_delay == 0``.
+    The ablations' switches: ``twin_q=False`` (the target from target critic 1 alone, only critic 1
+    learns) and ``target_smoothing=False`` (the target action without noise).
     ``saturation_penalty`` weighs ``td3.tanh_saturation`` in the actor's loss (0: plain TD3).
     ``noise_schedule(step)``, if given, sets the exploration noise's sigma at each episode's start.
     """
 
     HYPERPARAMETERS = ("seed", "gamma", "tau", "batch_size", "policy_delay", "target_noise", "noise_clip",
-                       "saturation_penalty")
+                       "saturation_penalty", "twin_q", "target_smoothing")
 
     def __init__(self, env, replay_buffer, actor: nn.Module, critic1: nn.Module, critic2: nn.Module, noise,
                  seed: int, *, gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 3e-4,
                  lr_critic: float = 3e-4, batch_size: int = 256, policy_delay: int = 2, target_noise: float = 0.2,
-                 noise_clip: float = 0.5, saturation_penalty: float = 0.0,
-                 noise_schedule: Callable[[int], float] | None = None, device=None,
+                 noise_clip: float = 0.5, saturation_penalty: float = 0.0, twin_q: bool = True,
+                 target_smoothing: bool = True, noise_schedule: Callable[[int], float] | None = None, device=None,
                  metrics: MetricsLog | None = None):
         if saturation_penalty < 0:
             raise ValueError("saturation_penalty is a weight on the actor's loss, at least 0; got "
@@ -562,6 +563,7 @@ class TD3BaseAgent(DeterministicActorAgent):
         self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
         self.policy_delay, self.target_noise, self.noise_clip = policy_delay, target_noise, noise_clip
         self.saturation_penalty, self.noise_schedule = saturation_penalty, noise_schedule
+        self.twin_q, self.target_smoothing = twin_q, target_smoothing
         self.actor_net = actor.to(self.device)
         self.critic_net1, self.critic_net2 = critic1.to(self.device), critic2.to(self.device)
         # copied together: a pixel actor on critic 1's encoder gets target critic 1's as its target's encoder
@@ -585,15 +587,6 @@ class TD3BaseAgent(DeterministicActorAgent):
                              f"would no longer mean one actor step per {self.policy_delay} critic steps; "
                              f"train with update_every=1")
         return super().train(total_steps, warmup_steps, update_every, **kwargs)
-
-    @property
-    def update_freq(self) -> int:
-        """The policy delay, in the lab's name: the actor and the targets step every ``update_freq`` steps."""
-        return self.policy_delay
-
-    @update_freq.setter
-    def update_freq(self, delay: int) -> None:
-        self.policy_delay = delay
 
     def update(self) -> dict[str, float]:
         with one_learning_step():  # the actor and critic 1 encode a batch once (rl_course.networks)

@@ -96,7 +96,7 @@ class DDPGConfig(ActorCriticConfig):
 
 @dataclass(frozen=True, kw_only=True)
 class TD3Config(ActorCriticConfig):
-    """TD3 (notebooks 05, 06). ``policy_delay`` (the lab's ``update_freq``): critic steps per actor step.
+    """TD3 (notebooks 05, 06). ``policy_delay``: critic steps per actor step.
 
     The exploration noise can decay: from the fraction ``noise_decay_from`` of the run it falls
     linearly to ``noise_sigma_end`` at the last step (give both, or neither).

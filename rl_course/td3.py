@@ -90,15 +90,12 @@ def vector_networks(obs_dim, action_low, action_high, hidden):
 
 
 class TD3Agent(TD3BaseAgent):
-    """TD3 from the functions above; the switches turn each trick off for the ablations.
+    """TD3 from the functions above; the constructor's switches turn each trick off for the ablations.
 
     ``twin_q=False``: the target uses critic 1 alone (DDPG's overestimating target).
     ``target_smoothing=False``: the target action is mu'(s') without noise.
     ``policy_delay=1``: no policy delay.
     """
-
-    twin_q = True
-    target_smoothing = True
 
     def decide_agent_actions(self, observation, exploring):
         if not exploring:
@@ -120,7 +117,7 @@ class TD3Agent(TD3BaseAgent):
         losses = {"critic_loss1": critic_step(self.critic_net1, self.critic_opt1, batch, targets)}
         if self.twin_q:
             losses["critic_loss2"] = critic_step(self.critic_net2, self.critic_opt2, batch, targets)
-        if self.total_time_step % self.update_freq == 0:  # the delayed policy update
+        if self.total_time_step % self.policy_delay == 0:  # the delayed policy update
             loss = (actor_loss(self.actor_net, self.critic_net1, batch.observations)
                     + self.saturation_penalty * tanh_saturation(self.actor_net, batch.observations))
             self.actor_opt.zero_grad()
@@ -144,13 +141,13 @@ def exploration_schedule(hyperparameters: dict | TD3Config, total_steps: int):
 
 
 def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, seed: int, device=None,
-                    metrics=None) -> TD3Agent:
+                    metrics=None, switches: dict | None = None) -> TD3Agent:
     """A ``TD3Agent`` for a run of ``total_steps``, configured by a registry entry's hyperparameters.
 
     Vector observations get MLP networks of ``hidden`` sizes; frame stacks
     ``(k, 64, 64)`` get the pixel networks (the actor on critic 1's encoder) and the frame replay buffer.
     The names are :class:`rl_course.config.TD3Config`'s; a decayed exploration noise follows its
-    schedule over ``total_steps``.
+    schedule over ``total_steps``. ``switches`` turn tricks off (``{"twin_q": False}``), as the ablations do.
     """
     h = TD3Config.from_hyperparameters(hyperparameters)
     observation_shape, action_space = env.observation_space.shape, env.action_space
@@ -171,4 +168,4 @@ def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, se
                     lr_actor=h.lr_actor, lr_critic=h.lr_critic, batch_size=h.batch_size,
                     policy_delay=h.policy_delay, target_noise=h.target_noise, noise_clip=h.noise_clip,
                     saturation_penalty=h.saturation_penalty, noise_schedule=exploration_schedule(h, total_steps),
-                    device=device, metrics=metrics)
+                    device=device, metrics=metrics, **(switches or {}))

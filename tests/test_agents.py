@@ -402,3 +402,14 @@ def test_losses_are_logged_as_their_mean_over_each_interval_whatever_the_learnin
     assert list(steps) == [200, 300, 400, 500, 600, 700]  # every interval, not only where 100 and 3 meet
     # the steps 102..198 are the first 33 learning steps, losses 1..33: their mean is 17
     assert logged[0] == 17.0 and logged[1] == np.mean(range(34, 68))  # 201..300: 34 learning steps
+
+
+def test_the_ablation_switches_are_the_constructors_and_the_policy_delay_has_one_name(tmp_path):
+    h = {**pretrained.entry_of("bipedal-td3")["hyperparameters"], "buffer_size": 100}
+    agent = td3.build_td3_agent(gym.make("Pendulum-v1"), h, 100, seed=0, switches={"twin_q": False})
+    assert (agent.twin_q, agent.target_smoothing, agent.policy_delay) == (False, True, h["policy_delay"])
+    assert not hasattr(agent, "update_freq")  # one name for the policy delay
+    agent.save_checkpoint(tmp_path / "single.pt")
+    twin = td3.build_td3_agent(gym.make("Pendulum-v1"), h, 100, seed=0)
+    with pytest.raises(ValueError, match="twin_q False there, True here"):  # a resume keeps its ablation
+        twin.load_checkpoint(tmp_path / "single.pt")

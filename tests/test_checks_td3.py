@@ -141,7 +141,7 @@ class ThroughCritic(td3.TD3Agent):
                                               self.gamma)
         for critic, optimizer in ((self.critic_net1, self.critic_opt1), (self.critic_net2, self.critic_opt2)):
             td3.critic_step(critic, optimizer, batch, targets)
-        if self.total_time_step % self.update_freq == 0:
+        if self.total_time_step % self.policy_delay == 0:
             loss = self.actor_step(batch.observations)
             self.actor_opt.zero_grad()
             loss.backward()
@@ -184,7 +184,11 @@ class CriticOnce(ThroughCritic):
 
 
 class Unsmoothed(td3.TD3Agent):
-    target_smoothing = False
+    """Never smooths the target action, whatever its switch says."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.target_smoothing = False
 
 
 class UpdateWith(td3.TD3Agent):
@@ -193,7 +197,7 @@ class UpdateWith(td3.TD3Agent):
     heeds_twin_q = True  # False: both critics and both target critics, whatever self.twin_q says
     heeds_target_smoothing = True  # False: smoothed next actions, whatever self.target_smoothing says
     second_target_when_single = False  # with twin_q False: still target critic 2 in the target
-    delay = None  # the policy delay written in, instead of self.update_freq
+    delay = None  # the policy delay written in, instead of self.policy_delay
     target_critics = True  # False: the online critics in the target
     target_actor = True  # False: the online actor chooses the next actions
     online_actor_unsmoothed = False  # with target_smoothing False: the online actor chooses the next actions
@@ -230,7 +234,7 @@ class UpdateWith(td3.TD3Agent):
         return {}
 
     def actor_step(self, batch):
-        if self.total_time_step % (self.delay or self.update_freq) == 0:
+        if self.total_time_step % (self.delay or self.policy_delay) == 0:
             loss = (actor_loss(self.actor_net, self.critic_net1, batch.observations) + self.saturation_penalty
                     * td3.tanh_saturation(self.actor_net, getattr(batch, self.saturation_on)))
             self.actor_opt.zero_grad()
@@ -260,7 +264,7 @@ def test_update_with_no_switch_is_right(capsys):
     (update_with(second_target_when_single=True), "with twin_q = False: after step 1, critic_net1 differs from TD3's; "
                                                   "with twin_q = False the target uses target critic 1"),
     (update_with(heeds_target_smoothing=False), "with target_smoothing = False: after step 2, critic_net1 differs"),
-    (update_with(delay=2), "with update_freq = 3: the actor changed at step 2, with update_freq 3"),
+    (update_with(delay=2), "with policy_delay = 3: the actor changed at step 2, with policy_delay 3"),
     (update_with(target_critics=False), "after step 1, critic_net2 differs from TD3's; the critics learn"),
     (update_with(target_actor=False), "critic_net1 differs from TD3's; the critics learn"),
     (update_with(online_actor_unsmoothed=True), "with target_smoothing = False: after step 2, critic_net1 differs "

@@ -47,4 +47,4 @@ def test_each_rule_is_checked_where_the_config_is_built():
 def test_a_builder_takes_the_config_itself():
     config = TD3Config.from_hyperparameters({**pretrained.entry_of("bipedal-td3")["hyperparameters"], "hidden": [8]})
     agent = td3.build_td3_agent(gym.make("Pendulum-v1"), config, 1000, seed=0)
-    assert agent.update_freq == agent.policy_delay == config.policy_delay and agent.batch_size == config.batch_size
+    assert agent.policy_delay == config.policy_delay and agent.batch_size == config.batch_size

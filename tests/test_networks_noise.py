@@ -221,7 +221,7 @@ def test_the_target_actor_reads_target_critic_1s_encoder_and_learns_as_with_a_co
     separate.target_actor_net.encoder = copy.deepcopy(separate.target_critic_net1.encoder)
 
     def update_every_target():  # what the targets did with an encoder each
-        if separate.total_time_step % separate.update_freq == 0:
+        if separate.total_time_step % separate.policy_delay == 0:
             for target, source in [(separate.target_actor_net, separate.actor_net),
                                    (separate.target_critic_net1, separate.critic_net1),
                                    (separate.target_critic_net2, separate.critic_net2)]:

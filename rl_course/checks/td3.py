@@ -150,8 +150,8 @@ def random_transitions(seed: int) -> tuple:
     return tuple(transitions)
 
 
-def small_agent(agent_class, seed: int, policy_delay: int = 2):
-    """A small TD3 agent on Pendulum with a replay buffer of random transitions."""
+def small_agent(agent_class, seed: int, policy_delay: int = 2, switches: dict | None = None):
+    """A small TD3 agent on Pendulum with a replay buffer of random transitions, its ablation ``switches`` set."""
     env = gym.make("Pendulum-v1")
     torch.manual_seed(seed)
     actor = Actor(3, env.action_space.low, env.action_space.high, hidden=(16,))
@@ -162,7 +162,7 @@ def small_agent(agent_class, seed: int, policy_delay: int = 2):
     # none of the hyperparameters at TD3BaseAgent's default, so that a value written into the update shows
     agent = agent_class(env, buffer, actor, *critics, noise.GaussianNoise(1, 0.1, seed), seed, batch_size=32,
                         policy_delay=policy_delay, lr_actor=1e-2, lr_critic=1e-2, saturation_penalty=0.5, gamma=0.9,
-                        target_noise=0.3, noise_clip=0.4)
+                        target_noise=0.3, noise_clip=0.4, **(switches or {}))
     # each target apart from its online network from the first update on: a target computed with the wrong
     # one of the two then differs at once, in every setting (copies would drift apart only by tau a step)
     generator = torch.Generator().manual_seed(seed + 1)
@@ -189,15 +189,12 @@ def one_update(agent, step: int) -> dict[str, np.ndarray]:
 # compared). The ablations turn one trick off at a time, so each branch of each switch has to be right on its
 # own. Two updates show a wrong target (Adam's first step only sees the gradient's sign); three, a delay of 3.
 UPDATE_SETTINGS = [("TD3", {}, 2, 4), ("twin_q = False", {"twin_q": False}, 2, 2),
-                   ("target_smoothing = False", {"target_smoothing": False}, 2, 2), ("update_freq = 3", {}, 3, 3)]
+                   ("target_smoothing = False", {"target_smoothing": False}, 2, 2), ("policy_delay = 3", {}, 3, 3)]
 
 
 def switched_agent(agent_class, seed: int, switches: dict, policy_delay: int):
-    """``small_agent`` with the switches set on the agent, as the ablations of notebook 05 set them."""
-    agent = small_agent(agent_class, seed, policy_delay)
-    for switch, value in switches.items():
-        setattr(agent, switch, value)
-    return agent
+    """``small_agent`` built with the switches, as the ablations of notebook 05 build theirs."""
+    return small_agent(agent_class, seed, policy_delay, switches)
 
 
 def td3_update(agent_class, seed: int = 0) -> None:
@@ -229,16 +226,16 @@ def _check_updates(name: str, student, expected: dict, setting: str, twin_q: boo
         if not twin_q and not close(got["critic_net2"], before["critic_net2"]):
             raise AssertionError(f"{name}: critic_net2 changed at step {step}; with twin_q = False only critic 1 "
                                  "learns: a critic_step for critic 2 only if self.twin_q")
-        delayed = step % student.update_freq == 0
+        delayed = step % student.policy_delay == 0
         if not delayed and not close(got["actor_net"], before["actor_net"]):
-            raise AssertionError(f"{name}: the actor changed at step {step}, with update_freq {student.update_freq}; "
-                                 "update it only when self.total_time_step % self.update_freq == 0 (the delayed "
+            raise AssertionError(f"{name}: the actor changed at step {step}, with policy_delay {student.policy_delay}; "
+                                 "update it only when self.total_time_step % self.policy_delay == 0 (the delayed "
                                  "policy update)")
         if delayed and close(got["actor_net"], before["actor_net"]):
-            raise AssertionError(f"{name}: the actor did not change at step {step}, a multiple of update_freq")
+            raise AssertionError(f"{name}: the actor did not change at step {step}, a multiple of policy_delay")
         if delayed and close(got["target_actor_net"], before["target_actor_net"]):
             raise AssertionError(f"{name}: the target networks did not move at step {step}; keep "
-                                 "TD3BaseAgent.update_target_network (soft updates every update_freq steps)")
+                                 "TD3BaseAgent.update_target_network (soft updates every policy_delay steps)")
         for network in got:
             if not close(got[network], expected[step][network], atol=1e-6):
                 raise AssertionError(f"{name}: after step {step}, {network} differs from TD3's; "

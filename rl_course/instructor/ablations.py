@@ -32,9 +32,8 @@ def train_run(entry: dict, switches: dict, seed: int, checkpoint: Path) -> tuple
          if key not in ("noise_sigma_end", "noise_decay_from")}
     h.update({key: switches[key] for key in HYPERPARAMETER_SWITCHES if key in switches})
     reward_kwargs = entry.get("train_env_kwargs", {}) if switches.get("custom_reward", True) else {}
-    agent = td3.build_td3_agent(pretrained.make_env(entry, **reward_kwargs), h, budget["steps"], seed)
-    for key in AGENT_SWITCHES:
-        setattr(agent, key, switches.get(key, True))
+    agent = td3.build_td3_agent(pretrained.make_env(entry, **reward_kwargs), h, budget["steps"], seed,
+                                switches={key: switches.get(key, True) for key in AGENT_SWITCHES})
     if checkpoint.exists():
         agent.load_checkpoint(checkpoint)
     eval_seed = entry.get("eval_seed", pretrained.DEFAULT_EVALUATION_SEED)
