@@ -29,6 +29,7 @@ import torch
 from torch import nn
 from tqdm.auto import tqdm
 
+from rl_course.buffers import ReplayMemory
 from rl_course.devices import default_device
 from rl_course.evaluation import Evaluation, evaluate
 from rl_course.files import CheckpointMismatchError, DamagedFileError, atomic_write, read_torch_file
@@ -76,8 +77,16 @@ class Agent(ABC):
 
     HYPERPARAMETERS: tuple[str, ...] = ("seed",)
 
-    def __init__(self, env: gym.Env, replay_buffer, seed: int, device: str | torch.device | None = None,
+    def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, seed: int, device: str | torch.device | None = None,
                  metrics: MetricsLog | None = None):
+        """
+        Args:
+            env: the training environment (gymnasium API); its episode i is reset with seed ``seed + i``.
+            replay_buffer: the memory the loop stores transitions in and the learning steps sample from.
+            seed: seeds the mini-batch sampling, the warm-up's random actions and the episodes.
+            device: where the networks live (default: :func:`rl_course.default_device`).
+            metrics: where the run logs (default: a fresh in-memory :class:`MetricsLog`).
+        """
         self.env, self.replay_buffer, self.seed = env, replay_buffer, int(seed)
         self.device = torch.device(device) if device is not None else default_device()
         self.metrics = metrics if metrics is not None else MetricsLog()
@@ -445,10 +454,23 @@ class DQNBaseAgent(Agent):
 
     HYPERPARAMETERS = ("seed", "gamma", "n_step", "batch_size", "target_update_every", "tau", "max_grad_norm")
 
-    def __init__(self, env, replay_buffer, q_net: nn.Module, seed: int, *, epsilon_at, gamma: float = 0.99,
-                 n_step: int = 1, lr: float = 1e-4, lr_at: Callable[[int], float] | None = None,
-                 batch_size: int = 32, target_update_every: int = 1000, tau: float | None = None,
-                 max_grad_norm: float = 10.0, adam_eps: float = 1e-8, device=None, metrics: MetricsLog | None = None):
+    def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, q_net: nn.Module, seed: int, *,
+                 epsilon_at: Callable[[int], float], gamma: float = 0.99, n_step: int = 1, lr: float = 1e-4,
+                 lr_at: Callable[[int], float] | None = None, batch_size: int = 32, target_update_every: int = 1000,
+                 tau: float | None = None, max_grad_norm: float = 10.0, adam_eps: float = 1e-8,
+                 device: str | torch.device | None = None, metrics: MetricsLog | None = None):
+        """
+        Args:
+            env, replay_buffer, seed, device, metrics: as for :class:`Agent`.
+            q_net: observations ``(batch, *obs_shape)`` -> Q-values ``(batch, n_actions)``; its target is a copy.
+            epsilon_at: environment step -> the exploration rate.
+            gamma: the discount; n_step: the rewards a sample of the memory sums (its target discounts by gamma^n).
+            lr, lr_at: Adam's learning rate, or step -> the learning rate (an annealed one).
+            batch_size: transitions per learning step.
+            target_update_every: the hard sync's period in environment steps (a multiple of ``train``'s
+                ``update_every``); tau: Polyak averaging's rate instead, in (0, 1].
+            max_grad_norm: the gradient's norm is clipped to it; adam_eps: the constant under Adam's square root.
+        """
         super().__init__(env, replay_buffer, seed, device, metrics)
         if tau is not None and not 0 < tau <= 1:
             raise ValueError(f"tau is the target's share of the online weights per step: in (0, 1], got {tau}")
@@ -517,9 +539,19 @@ class DDPGBaseAgent(DeterministicActorAgent):
 
     HYPERPARAMETERS = ("seed", "gamma", "tau", "batch_size")
 
-    def __init__(self, env, replay_buffer, actor: nn.Module, critic: nn.Module, noise, seed: int, *,
-                 gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 1e-4, lr_critic: float = 1e-3,
-                 batch_size: int = 256, device=None, metrics: MetricsLog | None = None):
+    def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, actor: nn.Module, critic: nn.Module,
+                 noise: GaussianNoise | OrnsteinUhlenbeckNoise, seed: int, *, gamma: float = 0.99, tau: float = 0.005,
+                 lr_actor: float = 1e-4, lr_critic: float = 1e-3, batch_size: int = 256,
+                 device: str | torch.device | None = None, metrics: MetricsLog | None = None):
+        """
+        Args:
+            env, replay_buffer, seed, device, metrics: as for :class:`Agent`.
+            actor: observations ``(batch, obs_dim)`` -> actions ``(batch, action_dim)`` within the bounds.
+            critic: observations and actions -> Q-values ``(batch,)``.
+            noise: the exploration noise added to the actor's actions in training.
+            gamma: the discount; tau: the soft updates' rate; lr_actor, lr_critic: the two Adams' learning rates.
+            batch_size: transitions per learning step.
+        """
         super().__init__(env, replay_buffer, seed, device, metrics)
         self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
         self.actor, self.critic = actor.to(self.device), critic.to(self.device)
@@ -550,12 +582,24 @@ class TD3BaseAgent(DeterministicActorAgent):
     HYPERPARAMETERS = ("seed", "gamma", "tau", "batch_size", "policy_delay", "target_noise", "noise_clip",
                        "saturation_penalty", "twin_q", "target_smoothing")
 
-    def __init__(self, env, replay_buffer, actor: nn.Module, critic1: nn.Module, critic2: nn.Module, noise,
-                 seed: int, *, gamma: float = 0.99, tau: float = 0.005, lr_actor: float = 3e-4,
+    def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, actor: nn.Module, critic1: nn.Module,
+                 critic2: nn.Module, noise: GaussianNoise, seed: int, *, gamma: float = 0.99, tau: float = 0.005,
+                 lr_actor: float = 3e-4,
                  lr_critic: float = 3e-4, batch_size: int = 256, policy_delay: int = 2, target_noise: float = 0.2,
                  noise_clip: float = 0.5, saturation_penalty: float = 0.0, twin_q: bool = True,
-                 target_smoothing: bool = True, noise_schedule: Callable[[int], float] | None = None, device=None,
-                 metrics: MetricsLog | None = None):
+                 target_smoothing: bool = True, noise_schedule: Callable[[int], float] | None = None,
+                 device: str | torch.device | None = None, metrics: MetricsLog | None = None):
+        """
+        Args:
+            env, replay_buffer, seed, device, metrics: as for :class:`Agent`.
+            actor, critic1, critic2: as for :class:`DDPGBaseAgent`, two critics initialised apart.
+            noise: the exploration noise; noise_schedule: step -> its sigma, set at each episode's start.
+            gamma, tau, lr_actor, lr_critic, batch_size: as for :class:`DDPGBaseAgent`.
+            policy_delay: critic steps per actor step (and per soft update of the targets).
+            target_noise, noise_clip: the target policy smoothing's Gaussian sigma and its clip.
+            saturation_penalty: the weight of ``td3.tanh_saturation`` in the actor's loss (0: plain TD3).
+            twin_q, target_smoothing: False turns that trick off, for the ablations.
+        """
         if saturation_penalty < 0:
             raise ValueError("saturation_penalty is a weight on the actor's loss, at least 0; got "
                              f"{saturation_penalty}")

@@ -10,6 +10,7 @@ never a frame of another episode).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import psutil
@@ -40,17 +41,42 @@ class Batch:
     truncated: torch.Tensor
 
 
-class Resumable:
-    """``state_dict`` / ``load_state_dict`` of a buffer: its arrays and ring position, for checkpoints.
+class ReplayMemory(Protocol):
+    """What an agent needs of its replay memory (:class:`ReplayBuffer`, :class:`FrameReplayBuffer`)."""
 
-    ``SETTINGS`` are what the buffer was built with; a state saved with other settings is refused,
-    naming each difference, rather than taken over by a buffer the run now builds otherwise.
+    device: torch.device
+
+    def __len__(self) -> int: ...
+
+    def add(self, observation, action, reward: float, next_observation, terminated: bool, truncated: bool) -> None:
+        """Store one transition."""
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """A mini-batch of ``batch_size`` transitions, as tensors on ``device``."""
+
+    def truncate_last_episode(self) -> None:
+        """Training stopped mid-episode: its last transition counts as truncated."""
+
+    def state_dict(self) -> dict:
+        """Everything a checkpoint keeps of the memory."""
+
+    def load_state_dict(self, state: dict) -> None:
+        """Take a saved ``state_dict``, or refuse it and change nothing."""
+
+
+class Resumable:
+    """``state_dict`` / ``load_state_dict`` of a buffer, for checkpoints: its ``SETTINGS`` (what it was built
+    with) and its ``STATE`` (its arrays, ring position and counters).
+
+    A state saved with other settings is refused, naming each difference, rather than taken over by a
+    buffer the run now builds otherwise.
     """
 
     SETTINGS: tuple[str, ...] = ()
+    STATE: tuple[str, ...] = ()
 
     def state_dict(self) -> dict:
-        return {name: value for name, value in vars(self).items() if name != "device"}
+        return {name: getattr(self, name) for name in (*self.SETTINGS, *self.STATE)}
 
     def load_state_dict(self, state: dict) -> None:
         """Take ``state``'s arrays and counters, all or none: a state that does not fit changes nothing."""
@@ -104,6 +130,7 @@ class ReplayBuffer(Resumable):
     """
 
     SETTINGS = ("capacity", "observation_shape", "action_shape")
+    STATE = ("observations", "next_observations", "actions", "rewards", "terminated", "truncated", "position", "size")
 
     def __init__(self, capacity: int, observation_shape: tuple, action_shape: tuple = (),
                  observation_dtype=np.float32, action_dtype=np.int64, device: str | torch.device | None = None):
@@ -194,6 +221,8 @@ class FrameReplayBuffer(Resumable):
     """
 
     SETTINGS = ("capacity", "frame_shape", "stack_size", "action_shape", "n_step", "gamma")
+    STATE = ("frames", "episode_start", "has_transition", "actions", "rewards", "terminated", "truncated", "size",
+             "frames_written", "current_episode_start")
 
     def __init__(self, capacity: int, frame_shape: tuple = (84, 84), stack_size: int = 4, action_shape: tuple = (),
                  action_dtype=np.int64, device: str | torch.device | None = None, n_step: int = 1, gamma: float = 0.99):

@@ -307,3 +307,9 @@ def test_a_saved_memory_built_otherwise_is_refused_naming_each_difference():
         fresh.load_state_dict(saved.state_dict())
     assert len(fresh) == 0 and fresh.n_step == 1  # left as it was
     FrameReplayBuffer(10, (2, 2), 2, n_step=3, gamma=0.9).load_state_dict(saved.state_dict())
+
+
+def test_a_memory_s_checkpoint_holds_its_declared_settings_and_state_and_nothing_undeclared():
+    for memory in (ReplayBuffer(4, (2,)), FrameReplayBuffer(10, (2, 2), 2)):
+        declared = {*memory.SETTINGS, *memory.STATE}
+        assert set(memory.state_dict()) == declared == set(vars(memory)) - {"device"}, type(memory).__name__
