@@ -197,7 +197,7 @@ def tiny_class(tmp_path_factory):
     assert done.returncode == 0, done.stderr
     with open(root / "grades.csv", newline="", encoding="utf-8") as file:
         table = list(csv.reader(file))
-    return {"instructor": instructor, "outside": outside, "table": table, "printed": done.stdout}
+    return {"instructor": instructor, "outside": outside, "table": table, "printed": done.stdout, "root": root}
 
 
 def tiny_expected(instructor, outside):
@@ -280,6 +280,19 @@ def test_the_tiny_class_gets_exactly_the_expected_grades(tiny_class):
     assert tiny_class["table"] == tiny_expected(tiny_class["instructor"], tiny_class["outside"])
 
 
+def test_each_student_gets_a_feedback_file_per_notebook_with_every_check_part(tiny_class):
+    feedback = tiny_class["root"] / "feedback"
+    assert sorted(path.parent.name for path in feedback.glob("*/*.md")) == sorted(
+        {row[0] for row in tiny_class["table"][1:]})  # every student
+    text = (feedback / "class_writer" / "classes.md").read_text(encoding="utf-8")
+    assert text.startswith("# classes.ipynb: feedback for class_writer\n\n**Checks: 2 of 2 points.**")
+    assert "- `fall_penalty`, visible part: passed, 1/1" in text
+    assert "- `fall_penalty`, hidden part: passed, 1/1" in text
+    stopped = (feedback / "endless_loop" / "lesson.md").read_text(encoding="utf-8")
+    assert "- `linear_epsilon`, visible part: failed, 0/1. stopped: the time limit" in stopped
+    assert "## About the notebook as a whole" in stopped
+
+
 def test_nothing_was_written_outside_the_working_folder(tiny_class):
     assert not tiny_class["outside"].exists()
 
@@ -352,6 +365,10 @@ def test_answers_to_questions_are_listed_to_grade_by_hand(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "lesson.ipynb  question_1  by hand  1/2 answered" in printed
     assert "curious  0/0    lesson.ipynb 0/0  2 answers (3 points) to grade by hand" in printed
+    feedback = (tmp_path / "feedback" / "curious" / "lesson.md").read_text(encoding="utf-8")
+    assert "The questions, 3 points more, are graded by hand." in feedback
+    assert ("### question_1 (1 point)\n\n> It finds the actions that greed\n> would never try.\n\n"
+            "### question_2 (2 points)\n\n*No answer.*") in feedback
 
 
 # ----------------------------------------------------------------- notebook 01, through the Python API

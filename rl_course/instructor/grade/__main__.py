@@ -19,6 +19,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("submissions", nargs="+", type=Path,
                         help="notebooks, or folders searched for them; a notebook's folder names its student")
     parser.add_argument("--out", type=Path, required=True, help="the CSV to write")
+    parser.add_argument("--feedback", type=Path, default=None,
+                        help="folder for the feedback files, one per student and notebook "
+                             "(default: feedback/ beside the CSV)")
     parser.add_argument("--instructor", type=Path, default=DEFAULT_SOURCE,
                         help="folder of the instructor notebooks (default: the course's notebooks/)")
     parser.add_argument("--time-limit", type=positive_float, default=DEFAULT_TIME_LIMIT,
@@ -42,8 +45,10 @@ def main(argv: list[str] | None = None) -> None:
     if not graded:
         parser.exit(1, f"nothing graded: no notebooks found; {args.out} not written\n")
     report.write_csv(graded, args.out)
+    feedback = report.write_feedback(graded, args.feedback or folder / "feedback")
     print(report.summary(graded))
-    print(f"\nwrote {args.out}")
+    print(f"\nwrote {len(feedback)} feedback files to {args.feedback or folder / 'feedback'}")
+    print(f"wrote {args.out}")
     if empty:
         parser.exit(1, f"{len(empty)} of the folders given held no notebook (see the warnings above)\n")
 

@@ -1,6 +1,7 @@
 """The grade table: a CSV with one row per student and check part, one per answer to grade by hand
-(its points left empty for the instructor, its text in the message), and a total per student; and
-the summaries printed per student and per check."""
+(its points left empty for the instructor, its text in the message), and a total per student; the
+feedback files, one per student and notebook, to send back; and the summaries printed per student
+and per check."""
 
 from __future__ import annotations
 
@@ -19,14 +20,17 @@ def _number(value: float) -> str:
     return f"{value:g}"
 
 
+def _points(value: float) -> str:
+    return f"{_number(value)} point{'s' if value != 1 else ''}"
+
+
 def by_hand(notebooks: list[GradedNotebook]) -> str:
     """The phrase "3 answers (3 points) to grade by hand", or "" when there are none."""
     answers = [answer for notebook in notebooks for answer in notebook.answers]
     if not answers:
         return ""
     points = sum(answer.max_points for answer in answers)
-    return (f"{len(answers)} answer{'s' if len(answers) > 1 else ''} "
-            f"({_number(points)} point{'s' if points != 1 else ''}) to grade by hand")
+    return f"{len(answers)} answer{'s' if len(answers) > 1 else ''} ({_points(points)}) to grade by hand"
 
 
 def rows(graded: list[GradedNotebook]) -> list[tuple[str, ...]]:
@@ -60,6 +64,43 @@ def write_csv(graded: list[GradedNotebook], path: Path) -> None:
             writer.writerow(COLUMNS)
             writer.writerows(rows(graded))
     atomic_write(path, write)
+
+
+def feedback_text(notebook: GradedNotebook) -> str:
+    """One student's feedback on one notebook, in Markdown: each check part with its points and message,
+    the notebook's problems, and each answer to a question, which the instructor grades by hand."""
+    lines = [f"# {notebook.notebook}: feedback for {notebook.student}", "",
+             f"**Checks: {_number(notebook.points)} of {_number(notebook.max_points)} points.**"]
+    if notebook.answers:
+        points = sum(answer.max_points for answer in notebook.answers)
+        lines[-1] += f" The questions, {_points(points)} more, are graded by hand."
+    if notebook.grades:
+        lines += ["", "## Checks", ""]
+        for grade in notebook.grades:
+            verdict = "passed" if grade.passed else "failed"
+            line = (f"- `{grade.check}`, {grade.part} part: {verdict}, "
+                    f"{_number(grade.points)}/{_number(grade.max_points)}")
+            lines.append(line + (f". {grade.message}" if grade.message else ""))
+    if notebook.notes:
+        lines += ["", "## About the notebook as a whole", "", *(f"- {note}" for note in notebook.notes)]
+    if notebook.answers:
+        lines += ["", "## Your answers to the questions", ""]
+        for answer in notebook.answers:
+            lines += [f"### {answer.question} ({_points(answer.max_points)})", ""]
+            lines += [f"> {line}" for line in answer.text.splitlines()] if answer.text else ["*No answer.*"]
+            lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_feedback(graded: list[GradedNotebook], folder: Path) -> list[Path]:
+    """``folder/<student>/<notebook>.md`` for each graded notebook, each written atomically; return their paths."""
+    written = []
+    for notebook in graded:
+        path = Path(folder) / notebook.student / f"{Path(notebook.notebook).stem}.md"
+        text = feedback_text(notebook)
+        atomic_write(path, lambda temporary, text=text: temporary.write_text(text, encoding="utf-8"))
+        written.append(path)
+    return written
 
 
 def _table(header: tuple[str, ...], body: list[tuple[str, ...]]) -> str:
