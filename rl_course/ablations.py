@@ -23,9 +23,9 @@ import numpy as np
 import torch
 
 from rl_course import pretrained
-from rl_course.buffers import FrameReplayBuffer
-from rl_course.ddpg import deterministic_policy
 from rl_course.evaluation import estimated_and_true_values
+from rl_course.frame_buffers import FrameReplayBuffer
+from rl_course.lessons.ddpg import deterministic_policy
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
 HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty")
@@ -52,7 +52,7 @@ def runs_of(studies: dict) -> dict[str, dict]:
         for variant, switches in variants.items():
             unknown = sorted(set(switches) - set(SWITCHES))
             if unknown:
-                raise ValueError(f"ablation {study!r} / {variant!r}: unknown switches {unknown}; "
+                raise pretrained.EntryError(f"ablation {study!r} / {variant!r}: unknown switches {unknown}; "
                                  f"the switches are {', '.join(SWITCHES)}")
             runs[run_name(switches)] = switches
     return runs

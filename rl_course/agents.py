@@ -22,6 +22,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import gymnasium as gym
 import numpy as np
@@ -33,23 +34,18 @@ from rl_course.buffers import ReplayMemory
 from rl_course.devices import default_device
 from rl_course.evaluation import Evaluation, evaluate
 from rl_course.files import CheckpointMismatchError, DamagedFileError, atomic_write, read_torch_file
+from rl_course.lessons.dqn_cartpole import soft_update
 from rl_course.metrics import MetricsLog
-from rl_course.networks import one_learning_step
-from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
+from rl_course.network_blocks import one_learning_step
+
+if TYPE_CHECKING:
+    from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
 CHECKPOINT_FORMAT = 3
 
 
-def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """Polyak averaging, in place: target <- tau * source + (1 - tau) * target."""
-    with torch.no_grad():
-        for target_parameter, parameter in zip(target.parameters(), source.parameters()):
-            target_parameter.lerp_(parameter, tau)
 
 
-def hard_update(target: nn.Module, source: nn.Module) -> None:
-    """Copy ``source``'s weights into ``target`` (DQN's periodic target sync)."""
-    target.load_state_dict(source.state_dict())
 
 
 def _to_saveable(value):
@@ -575,7 +571,7 @@ class TD3BaseAgent(DeterministicActorAgent):
     and the actor only when ``self.total_time_step % self.policy_delay == 0``.
     The ablations' switches: ``twin_q=False`` (the target from target critic 1 alone, only critic 1
     learns) and ``target_smoothing=False`` (the target action without noise).
-    ``saturation_penalty`` weighs ``td3.tanh_saturation`` in the actor's loss (0: plain TD3).
+    ``saturation_penalty`` weighs ``networks.tanh_saturation`` in the actor's loss (0: plain TD3).
     ``noise_schedule(step)``, if given, sets the exploration noise's sigma at each episode's start.
     """
 
@@ -597,7 +593,7 @@ class TD3BaseAgent(DeterministicActorAgent):
             gamma, tau, lr_actor, lr_critic, batch_size: as for :class:`DDPGBaseAgent`.
             policy_delay: critic steps per actor step (and per soft update of the targets).
             target_noise, noise_clip: the target policy smoothing's Gaussian sigma and its clip.
-            saturation_penalty: the weight of ``td3.tanh_saturation`` in the actor's loss (0: plain TD3).
+            saturation_penalty: the weight of ``networks.tanh_saturation`` in the actor's loss (0: plain TD3).
             twin_q, target_smoothing: False turns that trick off, for the ablations.
         """
         if saturation_penalty < 0:

@@ -105,7 +105,7 @@ class TD3Config(ActorCriticConfig):
     target_noise: float
     noise_clip: float
     policy_delay: int
-    saturation_penalty: float = 0.0  # weighs td3.tanh_saturation in the actor's loss
+    saturation_penalty: float = 0.0  # weighs networks.tanh_saturation in the actor's loss
     noise_sigma_end: float | None = None
     noise_decay_from: float | None = None
 

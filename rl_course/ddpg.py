@@ -12,35 +12,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import nn
 
-from rl_course.agents import DDPGBaseAgent, soft_update
-from rl_course.buffers import Batch, ReplayBuffer
+from rl_course.agents import DDPGBaseAgent
+from rl_course.buffers import ReplayBuffer
 from rl_course.config import DDPGConfig
+from rl_course.lessons.ddpg import actor_loss, ddpg_target
+from rl_course.lessons.dqn_cartpole import soft_update
 from rl_course.networks import Actor, Critic
 from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
-
-
-def ddpg_target(batch: Batch, target_actor: nn.Module, target_critic: nn.Module, gamma: float) -> torch.Tensor:
-    """y = r + gamma * (1 - terminated) * Q'(s', mu'(s')), through the *target* actor and critic, without gradient."""
-    with torch.no_grad():
-        next_q = target_critic(batch.next_observations, target_actor(batch.next_observations))
-    return batch.rewards + gamma * (1 - batch.terminated) * next_q
-
-
-def actor_loss(actor: nn.Module, critic: nn.Module, observations: torch.Tensor) -> torch.Tensor:
-    """The deterministic policy gradient as a loss: minimise -Q(s, mu(s)), i.e. climb the critic."""
-    return -critic(observations, actor(observations)).mean()
-
-
-def deterministic_policy(actor):
-    """The policy to evaluate: ``observation -> actor's action`` as a NumPy array, no noise, no gradient."""
-    device = next(actor.parameters()).device  # the observations come as arrays, the actor may be on a GPU
-
-    def policy(observation):
-        with torch.no_grad():
-            return actor(torch.as_tensor(observation, device=device).unsqueeze(0))[0].cpu().numpy()
-    return policy
 
 
 class DDPGAgent(DDPGBaseAgent):

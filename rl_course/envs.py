@@ -144,26 +144,6 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.frame(observation), total, terminated, truncated, info
 
 
-class GrassPenalty(gym.Wrapper):
-    """CarRacing: each frame with all four wheels on the grass costs `penalty` more; after `patience` such
-    frames in a row the episode is cut short (truncated: the car could still drive back). Notebook 05's solution."""
-
-    def __init__(self, env, penalty=0.05, patience=100):
-        super().__init__(env)
-        self.penalty, self.patience = penalty, patience
-        self.frames_on_grass = 0
-
-    def reset(self, **kwargs):
-        self.frames_on_grass = 0
-        return self.env.reset(**kwargs)
-
-    def step(self, action):
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        on_grass = all(len(wheel.tiles) == 0 for wheel in self.env.unwrapped.car.wheels)
-        self.frames_on_grass = self.frames_on_grass + 1 if on_grass else 0
-        if on_grass:
-            reward -= self.penalty
-        return observation, reward, terminated, truncated or self.frames_on_grass >= self.patience, info
 
 
 class BrakeLimit(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
@@ -204,6 +184,8 @@ def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: d
     if max_brake is not None:
         env = BrakeLimit(env, max_brake)
     if grass_penalty is not None:
+        # imported here: notebook 05's lesson, which the wrappers of the earlier notebooks must not load
+        from rl_course.lessons.td3_carracing import GrassPenalty
         env = GrassPenalty(env, **grass_penalty)
     env = CarRacingPreprocessing(env, action_repeat=action_repeat)
     return gym.wrappers.FrameStackObservation(env, stack_size)
@@ -250,22 +232,6 @@ class CartPoleShapedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return observation, -1.0 if terminated else float(shaped), terminated, truncated, info
 
 
-class FallPenalty(gym.Wrapper):
-    """BipedalWalker's -100 for falling becomes `penalty`; every other reward is kept.
-
-    The walker's episode also terminates when it reaches the far end, with an
-    ordinary reward: only the fall, a terminating step whose reward is exactly
-    -100, changes. Notebook 06's solution, statement for statement.
-    """
-
-    def __init__(self, env, penalty):
-        super().__init__(env)
-        self.penalty = penalty
-
-    def step(self, action):
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        fell = terminated and reward == -100.0
-        return observation, self.penalty if fell else reward, terminated, truncated, info
 
 
 def make_bipedal(hardcore: bool = False, fall_penalty: float | None = None, **make_kwargs) -> gym.Env:
@@ -273,4 +239,7 @@ def make_bipedal(hardcore: bool = False, fall_penalty: float | None = None, **ma
     for falling (``FallPenalty``) to train on a custom reward; ``None`` keeps the task's own, for evaluation.
     """
     env = gym.make("BipedalWalker-v3", hardcore=hardcore, **make_kwargs)
-    return env if fall_penalty is None else FallPenalty(env, fall_penalty)
+    if fall_penalty is None:
+        return env
+    from rl_course.lessons.td3_bipedal import FallPenalty  # notebook 06's lesson: loaded where it is used
+    return FallPenalty(env, fall_penalty)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rl_course.lessons.ddpg import ou_step
+
 
 class GaussianNoise:
     """Independent N(0, sigma^2) per action dimension (TD3's exploration, Fujimoto et al. 2018)."""
@@ -66,7 +68,3 @@ class OrnsteinUhlenbeckNoise:
         self.state = x.copy()
 
 
-def ou_step(state: np.ndarray, theta: float, mu: float, sigma: float, dt: float,
-            rng: np.random.Generator) -> np.ndarray:
-    """One Ornstein-Uhlenbeck step: pulled back towards mu, pushed by Gaussian noise scaled by sqrt(dt)."""
-    return state + theta * (mu - state) * dt + sigma * np.sqrt(dt) * rng.normal(size=state.shape)

@@ -9,9 +9,11 @@ import torch
 import torch.nn.functional as F
 
 from rl_course import ddpg, dqn, pretrained, schedules, td3
-from rl_course.agents import DQNBaseAgent, TD3BaseAgent, hard_update, soft_update
+from rl_course.agents import DQNBaseAgent, TD3BaseAgent
 from rl_course.buffers import ReplayBuffer
-from rl_course.networks import Actor, Critic, mlp
+from rl_course.lessons.dqn_cartpole import hard_update, soft_update
+from rl_course.network_blocks import mlp
+from rl_course.networks import Actor, Critic
 from rl_course.noise import GaussianNoise
 
 
@@ -286,7 +288,7 @@ def test_a_polyak_rate_outside_0_to_1_is_refused(tau):
 
 
 def test_the_saturation_penalty_pulls_a_saturated_actor_back_where_the_critic_reaches_it():
-    from rl_course.td3 import tanh_saturation
+    from rl_course.networks import tanh_saturation
     actor = make_td3().actor_net
     with torch.no_grad():
         actor.body[-1].bias.fill_(5.0)  # tanh(5) = 0.9999: the critic's gradient barely gets through

@@ -6,10 +6,12 @@ import inspect
 
 import pytest
 
-from rl_course import check, dqn, tabular
+from rl_course import check
 from rl_course.checks import _key, atari, bipedal, ddpg, qlearning, td3
 from rl_course.checks import dqn as dqn_checks
 from rl_course.instructor import lesson_index
+from rl_course.lessons import dqn_cartpole
+from rl_course.lessons.qlearning import linear_epsilon
 from tests.conftest import NOTEBOOKS, read
 
 
@@ -17,8 +19,8 @@ from tests.conftest import NOTEBOOKS, read
 def test_without_the_key_package_a_check_answers_from_recorded_values(edition, capsys):
     with pytest.raises(ModuleNotFoundError):
         importlib.import_module("rl_course.instructor.key.dqn")
-    check.td_target(dqn.td_target)
-    check.linear_epsilon(tabular.linear_epsilon, seed=1)
+    check.td_target(dqn_cartpole.td_target)
+    check.linear_epsilon(linear_epsilon, seed=1)
     assert capsys.readouterr().out.count("✔") == 2
     assert set(_key._recorded) == {("dqn.td_target", (("seed", 0), ("size", 12))),
                                    ("dqn.td_target", (("seed", 0), ("size", 1))),
@@ -29,7 +31,7 @@ def test_without_the_key_package_a_check_answers_from_recorded_values(edition, c
 def test_a_check_called_with_unrecorded_parameters_says_which_it_has(edition, monkeypatch):
     monkeypatch.setattr(_key, "_recorded", {_key.entry("dqn.td_target", {"seed": 0, "size": 12}): None})
     with pytest.raises(_key.MissingAnswer, match=r"carry answers for \{'seed': 0, 'size': 12\}, not for \{'seed': 5"):
-        check.td_target(dqn.td_target, seed=5)
+        check.td_target(dqn_cartpole.td_target, seed=5)
 
 
 @pytest.mark.parametrize("module", [qlearning, dqn_checks, atari, ddpg, td3, bipedal],

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from rl_course.instructor.bench import runs
-from rl_course.networks import frames_to_unit_range
+from rl_course.network_blocks import frames_to_unit_range
 from tests.conftest import ROOT
 
 

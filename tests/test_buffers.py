@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import torch
 
-from rl_course.buffers import FrameReplayBuffer, ReplayBuffer
+from rl_course.buffers import ReplayBuffer
 from rl_course.envs import CarRacingPreprocessing, make_atari
+from rl_course.frame_buffers import FrameReplayBuffer
 from rl_course.instructor.bench.buffers import FrameStack
-from rl_course.networks import frames_to_unit_range
+from rl_course.network_blocks import frames_to_unit_range
 
 
 # ----------------------------------------------------------------- vector buffer

@@ -8,7 +8,8 @@ import pygame
 import pytest
 
 from rl_course import car_racing
-from rl_course.envs import CarRacingPreprocessing, GrassPenalty, make_carracing
+from rl_course.envs import CarRacingPreprocessing, make_carracing
+from rl_course.lessons.td3_carracing import GrassPenalty
 
 
 def test_corners_turn_exactly_as_pygame_turns_them():

@@ -7,14 +7,15 @@ import pytest
 import torch
 from torch import nn
 
-from rl_course import buffers, check, frames
-from rl_course.networks import NatureCNN
+from rl_course import check
+from rl_course.lessons import dqn_pong
+from rl_course.lessons.dqn_pong import NatureCNN
 
 pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
 
 
 def test_frame_stack_accepts_the_solution(capsys):
-    check.frame_stack(frames.initial_frame_stack, frames.next_frame_stack)
+    check.frame_stack(dqn_pong.initial_frame_stack, dqn_pong.next_frame_stack)
     assert capsys.readouterr().out.startswith("✔ frame_stack")
 
 
@@ -23,7 +24,7 @@ def test_frame_stack_accepts_another_correct_step(capsys):
         new = stack.roll(-1, dims=1)
         new[:, -1] = frame
         return new
-    check.frame_stack(frames.initial_frame_stack, rolled)
+    check.frame_stack(dqn_pong.initial_frame_stack, rolled)
     assert capsys.readouterr().out.startswith("✔ frame_stack")
 
 
@@ -71,7 +72,7 @@ def forgets_the_new_frame(stack, frame):
 ])
 def test_frame_stack_names_the_mistake(mistake, phrase):
     with pytest.raises(AssertionError, match=phrase):
-        check.frame_stack(frames.initial_frame_stack, mistake)
+        check.frame_stack(dqn_pong.initial_frame_stack, mistake)
 
 
 def zero_padded(frame, k):
@@ -87,7 +88,7 @@ def zero_padded(frame, k):
 ])
 def test_a_wrong_initial_stack_is_caught(mistake, phrase):
     with pytest.raises(AssertionError, match=phrase):
-        check.frame_stack(mistake, frames.next_frame_stack)
+        check.frame_stack(mistake, dqn_pong.next_frame_stack)
 
 
 def test_nature_cnn_accepts_the_library_network_and_another_correct_one(capsys):
@@ -135,7 +136,7 @@ def test_nature_cnn_names_the_wrong_layer(switch, phrase):
 
 
 def test_stack_window_accepts_the_solution(capsys):
-    check.stack_window(buffers.stack_window)
+    check.stack_window(dqn_pong.stack_window)
     assert capsys.readouterr().out.startswith("✔ stack_window: 58 stored Pong transitions")
 
 
@@ -143,14 +144,14 @@ def test_stack_window_accepts_the_solution(capsys):
 @pytest.mark.parametrize("mistake, phrase", [
     (lambda newest, start, k: newest[:, None] + np.arange(-k, 1), "reaches into the previous episode"),
     (lambda newest, start, k: np.minimum(newest[:, None] + np.arange(-k, 1), start[:, None]), "clamps with np.minimum"),
-    (lambda newest, start, k: buffers.stack_window(newest, start, k)[:, ::-1], "newest first"),
-    (lambda newest, start, k: buffers.stack_window(newest + 1, start, k), "one frame late"),
-    (lambda newest, start, k: buffers.stack_window(newest - 1, start, k), "one frame early"),
+    (lambda newest, start, k: dqn_pong.stack_window(newest, start, k)[:, ::-1], "newest first"),
+    (lambda newest, start, k: dqn_pong.stack_window(newest + 1, start, k), "one frame late"),
+    (lambda newest, start, k: dqn_pong.stack_window(newest - 1, start, k), "one frame early"),
     (lambda newest, start, k: np.maximum(newest[:, None] + np.arange(-k, 0), start[:, None]),
      r"shape \(batch, k \+ 1\)"),
-    (lambda newest, start, k: buffers.stack_window(newest, start, k)[:, 1:], r"shape \(batch, k \+ 1\)"),
-    (lambda newest, start, k: buffers.stack_window(newest, start, k).tolist(), r"got list"),
-    (lambda newest, start, k: buffers.stack_window(newest, start + 1, k), "expected"),
+    (lambda newest, start, k: dqn_pong.stack_window(newest, start, k)[:, 1:], r"shape \(batch, k \+ 1\)"),
+    (lambda newest, start, k: dqn_pong.stack_window(newest, start, k).tolist(), r"got list"),
+    (lambda newest, start, k: dqn_pong.stack_window(newest, start + 1, k), "expected"),
 ])
 def test_stack_window_names_the_mistake(mistake, phrase):
     with pytest.raises(AssertionError, match=phrase):

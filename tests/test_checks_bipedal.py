@@ -7,16 +7,17 @@ import numpy as np
 import pytest
 import torch
 
-from rl_course import check, ddpg, envs, td3
+from rl_course import check, envs, td3
+from rl_course.lessons import ddpg, td3_bipedal, td3_carracing
 from rl_course.networks import Actor, Critic
 
 pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
 
 
 def test_the_solutions_pass(capsys):
-    check.vector_networks(td3.vector_networks)
+    check.vector_networks(td3_bipedal.vector_networks)
     check.deterministic_policy(ddpg.deterministic_policy)
-    check.fall_penalty(envs.FallPenalty)
+    check.fall_penalty(td3_bipedal.FallPenalty)
     assert [line[:2] for line in capsys.readouterr().out.splitlines()] == ["✔ "] * 3
 
 
@@ -159,7 +160,7 @@ def test_the_round_trip_catches_a_save_of_the_wrong_network(capsys):
     check.saved_agent_round_trip(agent)
     assert capsys.readouterr().out.startswith("✔ saved agent: 6 networks")
 
-    class CriticOverActor(td3.TD3Agent):
+    class CriticOverActor(td3_carracing.TD3Agent):
         def save(self, path, names=None):
             actor = self.networks["actor_net"]
             self.networks["actor_net"] = self.networks["target_actor_net"]  # saves the wrong network's weights

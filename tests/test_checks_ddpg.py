@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from rl_course import agents, check, ddpg, networks, noise
+from rl_course import check
+from rl_course.lessons import ddpg, dqn_cartpole
 from tests.conftest import caught
 
 pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
@@ -14,9 +15,9 @@ pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answe
 
 
 @pytest.mark.parametrize("check_function, solution", [
-    (check.squash_to_bounds, networks.squash_to_bounds), (check.critic_value, networks.critic_value),
+    (check.squash_to_bounds, ddpg.squash_to_bounds), (check.critic_value, ddpg.critic_value),
     (check.ddpg_target, ddpg.ddpg_target), (check.actor_loss, ddpg.actor_loss),
-    (check.soft_update, agents.soft_update), (check.ou_step, noise.ou_step),
+    (check.soft_update, dqn_cartpole.soft_update), (check.ou_step, ddpg.ou_step),
 ])
 def test_each_check_accepts_the_solution(check_function, solution, capsys):
     check_function(solution)
@@ -28,7 +29,7 @@ def test_each_check_accepts_the_solution(check_function, solution, capsys):
     (lambda raw, low, high: low + (raw + 1) * (high - low) / 2, "outside the bounds"),
     (lambda raw, low, high: torch.clamp(raw, low, high), "clamping has zero gradient"),
     (lambda raw, low, high: torch.tanh(raw) * high, "scales tanh by high only"),
-    (lambda raw, low, high: networks.squash_to_bounds(raw, low, high).detach(), "carry no gradient"),
+    (lambda raw, low, high: ddpg.squash_to_bounds(raw, low, high).detach(), "carry no gradient"),
     (lambda raw, low, high: low + torch.sigmoid(raw) * (high - low), "squashes with a sigmoid"),
     (lambda raw, low, high: low + (torch.tanh(raw) + 1) * (high - low), "outside the bounds"),
     (lambda raw, low, high: torch.tanh(raw) * (high - low) / 2, "outside the bounds"),
@@ -98,11 +99,11 @@ def test_actor_loss_names_the_mistake(mistake, phrase):
 
 
 def tau_reversed(target, source, tau):
-    agents.soft_update(target, source, 1 - tau)
+    dqn_cartpole.soft_update(target, source, 1 - tau)
 
 
 def updates_source(target, source, tau):
-    agents.soft_update(source, target, tau)
+    dqn_cartpole.soft_update(source, target, tau)
 
 
 def hard(target, source, tau):
@@ -111,7 +112,7 @@ def hard(target, source, tau):
 
 def returns_new(target, source, tau):
     new = copy.deepcopy(target)
-    agents.soft_update(new, source, tau)
+    dqn_cartpole.soft_update(new, source, tau)
     return new
 
 

@@ -9,7 +9,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from rl_course import agents, check, dqn
+from rl_course import check
+from rl_course.lessons import dqn_cartpole
 from tests.conftest import caught
 
 pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
@@ -17,7 +18,7 @@ pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answe
 
 # ----------------------------------------------------------------- acting
 def test_epsilon_greedy_action_accepts_the_solution(capsys):
-    check.epsilon_greedy_action(dqn.epsilon_greedy_action)
+    check.epsilon_greedy_action(dqn_cartpole.epsilon_greedy_action)
     assert capsys.readouterr().out.startswith("✔ epsilon_greedy_action")
 
 
@@ -38,13 +39,13 @@ def argmin(q_net, observation, epsilon, rng):
 
 
 def reversed_epsilon(q_net, observation, epsilon, rng):
-    return dqn.epsilon_greedy_action(q_net, observation, 1 - epsilon, rng)
+    return dqn_cartpole.epsilon_greedy_action(q_net, observation, 1 - epsilon, rng)
 
 
 def torch_random(q_net, observation, epsilon, rng):
     if torch.rand(1).item() < epsilon:
         return int(torch.randint(q_net.n_actions, (1,)))
-    return dqn.epsilon_greedy_action(q_net, observation, 0.0, rng)
+    return dqn_cartpole.epsilon_greedy_action(q_net, observation, 0.0, rng)
 
 
 def no_batch_dimension(q_net, observation, epsilon, rng):
@@ -55,11 +56,11 @@ def no_batch_dimension(q_net, observation, epsilon, rng):
 def two_actions(q_net, observation, epsilon, rng):  # CartPole's number of actions, written in
     if rng.random() < epsilon:
         return int(rng.integers(2))
-    return dqn.epsilon_greedy_action(q_net, observation, 0.0, rng)
+    return dqn_cartpole.epsilon_greedy_action(q_net, observation, 0.0, rng)
 
 
 def fresh_generator(q_net, observation, epsilon, rng):
-    return dqn.epsilon_greedy_action(q_net, observation, epsilon, np.random.default_rng())
+    return dqn_cartpole.epsilon_greedy_action(q_net, observation, epsilon, np.random.default_rng())
 
 
 # the mistakes the epsilon_greedy_action check catches, and the phrase of its message
@@ -90,7 +91,7 @@ continuing = lambda b: 1 - b.terminated
 
 
 def test_td_target_accepts_the_solution(capsys):
-    check.td_target(dqn.td_target)
+    check.td_target(dqn_cartpole.td_target)
     assert "✔ td_target" in capsys.readouterr().out
 
 
@@ -99,11 +100,11 @@ def with_gradient(batch, target_q_net, gamma):
 
 
 def keeps_dimension(batch, target_q_net, gamma):
-    return dqn.td_target(batch, target_q_net, gamma).unsqueeze(1)
+    return dqn_cartpole.td_target(batch, target_q_net, gamma).unsqueeze(1)
 
 
 def from_the_current_observations(batch, target_q_net, gamma):
-    return dqn.td_target(replace(batch, next_observations=batch.observations), target_q_net, gamma)
+    return dqn_cartpole.td_target(replace(batch, next_observations=batch.observations), target_q_net, gamma)
 
 
 def adds_to_the_rewards_in_place(batch, target_q_net, gamma):
@@ -114,7 +115,7 @@ def adds_to_the_rewards_in_place(batch, target_q_net, gamma):
 
 
 def returns_an_array(batch, target_q_net, gamma):
-    return dqn.td_target(batch, target_q_net, gamma).numpy()
+    return dqn_cartpole.td_target(batch, target_q_net, gamma).numpy()
 
 
 # the mistakes the td_target check catches, and the phrase of its message
@@ -126,7 +127,7 @@ def returns_an_array(batch, target_q_net, gamma):
     (target_from(best, lambda b: b.terminated), "the mask is reversed"),
     (target_from(lambda q: q.mean(dim=1), continuing), "uses the mean"),
     (target_from(lambda q: q.min(dim=1).values, continuing), "uses the min"),
-    (lambda b, net, gamma: dqn.td_target(b, net, 1.0), "drops the discount"),
+    (lambda b, net, gamma: dqn_cartpole.td_target(b, net, 1.0), "drops the discount"),
     (with_gradient, "carries a gradient"),
     (keeps_dimension, "must have shape (12,)"),
     (target_from(lambda q: q.max(dim=1).indices, continuing), "the indices of the best actions"),
@@ -140,7 +141,7 @@ def test_td_target_names_the_mistake(mistake, phrase):
 
 
 def test_double_dqn_target_accepts_the_solution(capsys):
-    check.double_dqn_target(dqn.double_dqn_target)
+    check.double_dqn_target(dqn_cartpole.double_dqn_target)
     assert "✔ double_dqn_target" in capsys.readouterr().out
 
 
@@ -193,7 +194,7 @@ def update(*, zero_grad=True, clip=True, gather=True, loss_fn=F.smooth_l1_loss, 
 
 
 def test_dqn_update_accepts_huber_or_squared_error(capsys):
-    check.dqn_update(dqn.dqn_update)
+    check.dqn_update(dqn_cartpole.dqn_update)
     check.dqn_update(update(loss_fn=F.mse_loss))
     assert capsys.readouterr().out.count("✔ dqn_update") == 2
 
@@ -218,7 +219,7 @@ def test_dqn_update_names_the_mistake(mistake, phrase):
 
 # ----------------------------------------------------------------- target sync
 def test_hard_update_accepts_the_solution(capsys):
-    check.hard_update(agents.hard_update)
+    check.hard_update(dqn_cartpole.hard_update)
     assert "✔ hard_update" in capsys.readouterr().out
 
 
@@ -236,7 +237,7 @@ def returns_copy(target, source):
 
 
 def soft(target, source):
-    agents.soft_update(target, source, 0.5)
+    dqn_cartpole.soft_update(target, source, 0.5)
 
 
 def rebinds(target, source):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from rl_course import check, networks, tabular
+from rl_course import check
+from rl_course.lessons import ddpg, qlearning
 from tests.conftest import caught
 
 
@@ -34,7 +35,7 @@ def first_of_ties(q_values, epsilon, rng):
 
 @pytest.mark.parametrize("seed", [0, 1, 5])
 def test_epsilon_greedy_edge_cases_accept_the_solution(seed, capsys):
-    check.epsilon_greedy_edge_cases(tabular.epsilon_greedy, seed=seed)
+    check.epsilon_greedy_edge_cases(qlearning.epsilon_greedy, seed=seed)
     assert capsys.readouterr().out == "✔ epsilon_greedy: any number of actions, negative Q-values, a single action\n"
 
 
@@ -60,7 +61,7 @@ def visible_bounds(raw, low, high):
 
 @pytest.mark.parametrize("seed", [0, 1, 5])
 def test_squash_to_bounds_edge_cases_accept_the_solution(seed, capsys):
-    check.squash_to_bounds_edge_cases(networks.squash_to_bounds, seed=seed)
+    check.squash_to_bounds_edge_cases(ddpg.squash_to_bounds, seed=seed)
     assert capsys.readouterr().out == "✔ squash_to_bounds: other bounds, one and two dimensions, saturated outputs\n"
 
 
@@ -71,7 +72,7 @@ def test_hard_coded_bounds_pass_the_visible_check_only():
 
 @pytest.mark.parametrize("mistake, phrase", [
     (lambda raw, low, high: torch.tanh(raw) * high, "low=[0.0, -0.5], high=[10.0, 0.25]"),
-    (lambda raw, low, high: networks.squash_to_bounds(raw, low, high).detach(), "carry no gradient"),
+    (lambda raw, low, high: ddpg.squash_to_bounds(raw, low, high).detach(), "carry no gradient"),
 ])
 def test_squash_to_bounds_edge_cases_name_the_mistake(mistake, phrase):
     caught(check.squash_to_bounds_edge_cases, mistake, phrase)

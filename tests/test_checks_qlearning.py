@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from rl_course import check, tabular
+from rl_course.lessons import qlearning
 from tests.conftest import caught
 
 pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
@@ -12,7 +13,7 @@ pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answe
 
 # ----------------------------------------------------------------- epsilon-greedy
 def test_epsilon_greedy_accepts_the_solution(capsys):
-    check.epsilon_greedy(tabular.epsilon_greedy)
+    check.epsilon_greedy(qlearning.epsilon_greedy)
     assert capsys.readouterr().out.startswith("✔ epsilon_greedy")
 
 
@@ -29,7 +30,7 @@ def argmax_ties(q_values, epsilon, rng):
 
 
 def reversed_epsilon(q_values, epsilon, rng):
-    return tabular.epsilon_greedy(q_values, 1 - epsilon, rng)
+    return qlearning.epsilon_greedy(q_values, 1 - epsilon, rng)
 
 
 def explores_only_non_greedy(q_values, epsilon, rng):
@@ -40,28 +41,28 @@ def explores_only_non_greedy(q_values, epsilon, rng):
 
 
 def global_random(q_values, epsilon, rng):
-    return tabular.epsilon_greedy(q_values, epsilon, np.random.default_rng(np.random.randint(1 << 30)))
+    return qlearning.epsilon_greedy(q_values, epsilon, np.random.default_rng(np.random.randint(1 << 30)))
 
 
 def returns_float(q_values, epsilon, rng):
-    return float(tabular.epsilon_greedy(q_values, epsilon, rng))
+    return float(qlearning.epsilon_greedy(q_values, epsilon, rng))
 
 
 def never_explores(q_values, epsilon, rng):
-    return tabular.epsilon_greedy(q_values, 0.0, rng)
+    return qlearning.epsilon_greedy(q_values, 0.0, rng)
 
 
 def minimises(q_values, epsilon, rng):
-    return tabular.epsilon_greedy(-q_values, epsilon, rng)
+    return qlearning.epsilon_greedy(-q_values, epsilon, rng)
 
 
 def breaks_ties_in_place(q_values, epsilon, rng):
     q_values += 1e-9 * rng.random(len(q_values))  # a tiny random nudge, written into the caller's Q-table
-    return tabular.epsilon_greedy(q_values, epsilon, rng)
+    return qlearning.epsilon_greedy(q_values, epsilon, rng)
 
 
 def fresh_generator(q_values, epsilon, rng):
-    return tabular.epsilon_greedy(q_values, epsilon, np.random.default_rng())
+    return qlearning.epsilon_greedy(q_values, epsilon, np.random.default_rng())
 
 
 def never_the_last_action(q_values, epsilon, rng):
@@ -102,7 +103,7 @@ def test_unimplemented_todo_is_reported_as_such():
 
 # ----------------------------------------------------------------- Q-learning update
 def bootstraps_terminal(q, s, a, r, s2, terminated, alpha, gamma):
-    return tabular.q_learning_update(q, s, a, r, s2, False, alpha, gamma)
+    return qlearning.q_learning_update(q, s, a, r, s2, False, alpha, gamma)
 
 
 def next_same_action(q, s, a, r, s2, terminated, alpha, gamma):
@@ -125,7 +126,7 @@ def wrong_sign(q, s, a, r, s2, terminated, alpha, gamma):
 
 
 def no_discount(q, s, a, r, s2, terminated, alpha, gamma):
-    return tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, 1.0)
+    return qlearning.q_learning_update(q, s, a, r, s2, terminated, alpha, 1.0)
 
 
 def uses_min(q, s, a, r, s2, terminated, alpha, gamma):
@@ -136,15 +137,15 @@ def uses_min(q, s, a, r, s2, terminated, alpha, gamma):
 
 def copies_table(q, s, a, r, s2, terminated, alpha, gamma):
     q = q.copy()
-    return tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+    return qlearning.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
 
 
 def returns_nothing(q, s, a, r, s2, terminated, alpha, gamma):
-    tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+    qlearning.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
 
 
 def returns_scaled_error(q, s, a, r, s2, terminated, alpha, gamma):
-    return alpha * tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+    return alpha * qlearning.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
 
 
 def updates_whole_row(q, s, a, r, s2, terminated, alpha, gamma):
@@ -154,7 +155,7 @@ def updates_whole_row(q, s, a, r, s2, terminated, alpha, gamma):
 
 
 def bootstraps_from_the_current_state(q, s, a, r, s2, terminated, alpha, gamma):
-    return tabular.q_learning_update(q, s, a, r, s, terminated, alpha, gamma)
+    return qlearning.q_learning_update(q, s, a, r, s, terminated, alpha, gamma)
 
 
 def bootstraps_from_the_argmax(q, s, a, r, s2, terminated, alpha, gamma):
@@ -170,13 +171,13 @@ def discounts_the_reward(q, s, a, r, s2, terminated, alpha, gamma):
 
 
 def reversed_terminal_mask(q, s, a, r, s2, terminated, alpha, gamma):
-    return tabular.q_learning_update(q, s, a, r, s2, not terminated, alpha, gamma)
+    return qlearning.q_learning_update(q, s, a, r, s2, not terminated, alpha, gamma)
 
 
 def skips_terminal_transitions(q, s, a, r, s2, terminated, alpha, gamma):
     if terminated:
         return r - q[s, a]
-    return tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+    return qlearning.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
 
 
 def error_after_the_update(q, s, a, r, s2, terminated, alpha, gamma):
@@ -186,7 +187,7 @@ def error_after_the_update(q, s, a, r, s2, terminated, alpha, gamma):
 
 
 def test_q_learning_update_accepts_the_solution(capsys):
-    check.q_learning_update(tabular.q_learning_update)
+    check.q_learning_update(qlearning.q_learning_update)
     assert "✔ q_learning_update" in capsys.readouterr().out
 
 
@@ -215,27 +216,27 @@ def test_q_learning_update_names_the_mistake(mistake, phrase):
 
 # ----------------------------------------------------------------- SARSA update
 def sarsa_with_max(q, s, a, r, s2, a2, terminated, alpha, gamma):
-    return tabular.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
+    return qlearning.q_learning_update(q, s, a, r, s2, terminated, alpha, gamma)
 
 
 def sarsa_bootstraps_terminal(q, s, a, r, s2, a2, terminated, alpha, gamma):
-    return tabular.sarsa_update(q, s, a, r, s2, a2, False, alpha, gamma)
+    return qlearning.sarsa_update(q, s, a, r, s2, a2, False, alpha, gamma)
 
 
 def sarsa_same_action(q, s, a, r, s2, a2, terminated, alpha, gamma):
-    return tabular.sarsa_update(q, s, a, r, s2, a, terminated, alpha, gamma)
+    return qlearning.sarsa_update(q, s, a, r, s2, a, terminated, alpha, gamma)
 
 
 def sarsa_no_discount(q, s, a, r, s2, a2, terminated, alpha, gamma):
-    return tabular.sarsa_update(q, s, a, r, s2, a2, terminated, alpha, 1.0)
+    return qlearning.sarsa_update(q, s, a, r, s2, a2, terminated, alpha, 1.0)
 
 
 def sarsa_from_the_current_state(q, s, a, r, s2, a2, terminated, alpha, gamma):
-    return tabular.sarsa_update(q, s, a, r, s, a2, terminated, alpha, gamma)
+    return qlearning.sarsa_update(q, s, a, r, s, a2, terminated, alpha, gamma)
 
 
 def sarsa_no_learning_rate(q, s, a, r, s2, a2, terminated, alpha, gamma):
-    return tabular.sarsa_update(q, s, a, r, s2, a2, terminated, 1.0, gamma)
+    return qlearning.sarsa_update(q, s, a, r, s2, a2, terminated, 1.0, gamma)
 
 
 def sarsa_wrong_sign(q, s, a, r, s2, a2, terminated, alpha, gamma):
@@ -251,7 +252,7 @@ def sarsa_expected_value(q, s, a, r, s2, a2, terminated, alpha, gamma):
 
 
 def sarsa_returns_nothing(q, s, a, r, s2, a2, terminated, alpha, gamma):
-    tabular.sarsa_update(q, s, a, r, s2, a2, terminated, alpha, gamma)
+    qlearning.sarsa_update(q, s, a, r, s2, a2, terminated, alpha, gamma)
 
 
 def sarsa_error_after_the_update(q, s, a, r, s2, a2, terminated, alpha, gamma):
@@ -261,7 +262,7 @@ def sarsa_error_after_the_update(q, s, a, r, s2, a2, terminated, alpha, gamma):
 
 
 def test_sarsa_update_accepts_the_solution(capsys):
-    check.sarsa_update(tabular.sarsa_update)
+    check.sarsa_update(qlearning.sarsa_update)
     assert "✔ sarsa_update" in capsys.readouterr().out
 
 
@@ -292,11 +293,11 @@ def decays_over_everything(episode, n_episodes, start, end, decay_fraction):
 
 
 def backwards(episode, n_episodes, start, end, decay_fraction):
-    return tabular.linear_epsilon(episode, n_episodes, end, start, decay_fraction)
+    return qlearning.linear_epsilon(episode, n_episodes, end, start, decay_fraction)
 
 
 def one_episode_late(episode, n_episodes, start, end, decay_fraction):
-    return tabular.linear_epsilon(episode + 1, n_episodes, start, end, decay_fraction)
+    return qlearning.linear_epsilon(episode + 1, n_episodes, start, end, decay_fraction)
 
 
 def whole_steps(episode, n_episodes, start, end, decay_fraction):
@@ -305,11 +306,11 @@ def whole_steps(episode, n_episodes, start, end, decay_fraction):
 
 
 def default_bounds(episode, n_episodes, start, end, decay_fraction):
-    return tabular.linear_epsilon(episode, n_episodes, 1.0, 0.05, decay_fraction)
+    return qlearning.linear_epsilon(episode, n_episodes, 1.0, 0.05, decay_fraction)
 
 
 def test_linear_epsilon_accepts_the_solution(capsys):
-    check.linear_epsilon(tabular.linear_epsilon)
+    check.linear_epsilon(qlearning.linear_epsilon)
     assert "✔ linear_epsilon" in capsys.readouterr().out
 
 
@@ -346,10 +347,11 @@ def loop(env, n_episodes, alpha, gamma, epsilon_at, seed, *, advance=True, done_
         epsilon = epsilon_at(steps if schedule_by_step else episode) if use_schedule else 0.1
         done = False
         while not done:
-            action = tabular.epsilon_greedy(q_table[state], epsilon, rng) if explores else int(q_table[state].argmax())
+            action = (qlearning.epsilon_greedy(q_table[state], epsilon, rng) if explores
+                      else int(q_table[state].argmax()))
             next_state, reward, terminated, truncated, _ = env.step(action)
             end = terminated or truncated if done_is_terminal else terminated
-            tabular.q_learning_update(q_table, state, action, reward, next_state, end, alpha, gamma)
+            qlearning.q_learning_update(q_table, state, action, reward, next_state, end, alpha, gamma)
             returns[episode] = returns[episode] + reward if accumulate else reward
             if advance:
                 state = next_state
@@ -359,7 +361,7 @@ def loop(env, n_episodes, alpha, gamma, epsilon_at, seed, *, advance=True, done_
 
 
 def test_train_q_learning_accepts_the_solution(capsys):
-    check.train_q_learning(tabular.train_q_learning)
+    check.train_q_learning(qlearning.train_q_learning)
     assert "✔ train_q_learning" in capsys.readouterr().out
     check.train_q_learning(loop)
 
@@ -397,26 +399,26 @@ def sarsa_loop(env, n_episodes, alpha, gamma, epsilon_at, seed, *, takes_next_ac
     for episode in range(n_episodes):
         state, _ = env.reset(seed=seed + episode) if seeded_resets else env.reset()
         epsilon = epsilon_at(episode)
-        action = tabular.epsilon_greedy(q_table[state], epsilon, rng)
+        action = qlearning.epsilon_greedy(q_table[state], epsilon, rng)
         done = False
         while not done:
             next_state, reward, terminated, truncated, _ = env.step(action)
-            next_action = tabular.epsilon_greedy(q_table[next_state if next_action_from_next_state else state],
+            next_action = qlearning.epsilon_greedy(q_table[next_state if next_action_from_next_state else state],
                                                  epsilon, rng)
             end = terminated or truncated if cut_is_terminal else terminated
             if on_policy:
-                tabular.sarsa_update(q_table, state, action, reward, next_state, next_action, end, alpha, gamma)
+                qlearning.sarsa_update(q_table, state, action, reward, next_state, next_action, end, alpha, gamma)
             else:
-                tabular.q_learning_update(q_table, state, action, reward, next_state, end, alpha, gamma)
+                qlearning.q_learning_update(q_table, state, action, reward, next_state, end, alpha, gamma)
             returns[episode] = returns[episode] + reward if accumulate else reward
             state = next_state
-            action = next_action if takes_next_action else tabular.epsilon_greedy(q_table[state], epsilon, rng)
+            action = next_action if takes_next_action else qlearning.epsilon_greedy(q_table[state], epsilon, rng)
             done = terminated or truncated if stops_at_truncation else terminated
     return q_table, returns
 
 
 def test_train_sarsa_accepts_the_solution(capsys):
-    check.train_sarsa(tabular.train_sarsa)
+    check.train_sarsa(qlearning.train_sarsa)
     check.train_sarsa(sarsa_loop, seed=1)
     assert capsys.readouterr().out.count("✔ train_sarsa") == 2
 
@@ -442,11 +444,12 @@ def test_train_sarsa_that_draws_its_actions_elsewhere_is_told_the_order():
             state, _ = env.reset(seed=seed + episode)
             done, action = False, None
             while not done:
-                action = tabular.epsilon_greedy(q_table[state], 0.3, rng) if action is None else action
+                action = qlearning.epsilon_greedy(q_table[state], 0.3, rng) if action is None else action
                 rng.random()  # an extra draw per step
                 next_state, reward, terminated, truncated, _ = env.step(action)
-                next_action = tabular.epsilon_greedy(q_table[next_state], epsilon_at(episode), rng)
-                tabular.sarsa_update(q_table, state, action, reward, next_state, next_action, terminated, alpha, gamma)
+                next_action = qlearning.epsilon_greedy(q_table[next_state], epsilon_at(episode), rng)
+                qlearning.sarsa_update(q_table, state, action, reward, next_state, next_action, terminated, alpha,
+                                       gamma)
                 state, action, done = next_state, next_action, terminated or truncated
         return q_table, np.zeros(n_episodes)
     caught(check.train_sarsa, late, "choose the first action right after the reset")

@@ -5,17 +5,18 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from rl_course import check, envs, td3
-from rl_course.ddpg import actor_loss
+from rl_course import check, networks
+from rl_course.lessons import td3_carracing
+from rl_course.lessons.ddpg import actor_loss
 
 pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answer key and without
 
 
 def test_the_library_solutions_pass(capsys):
-    check.smoothed_target_action(td3.smoothed_target_action)
-    check.clipped_double_q_target(td3.clipped_double_q_target)
-    check.exploration_action(td3.exploration_action)
-    check.td3_update(td3.TD3Agent)
+    check.smoothed_target_action(td3_carracing.smoothed_target_action)
+    check.clipped_double_q_target(td3_carracing.clipped_double_q_target)
+    check.exploration_action(td3_carracing.exploration_action)
+    check.td3_update(td3_carracing.TD3Agent)
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 4 and all(line.startswith("✔ ") for line in lines)
 
@@ -67,7 +68,7 @@ def target_with_gradient(batch, critic1, critic2, next_actions, gamma):
 
 def adds_to_the_rewards_in_place(batch, critic1, critic2, next_actions, gamma):
     targets = batch.rewards  # not a copy: += below writes into the batch
-    targets += td3.clipped_double_q_target(batch, critic1, critic2, next_actions, gamma) - batch.rewards
+    targets += td3_carracing.clipped_double_q_target(batch, critic1, critic2, next_actions, gamma) - batch.rewards
     return targets
 
 
@@ -121,7 +122,7 @@ def test_exploration_mistakes_are_named(mistake, phrase):
         check.exploration_action(mistake)
 
 
-class EveryStepActor(td3.TD3Agent):
+class EveryStepActor(td3_carracing.TD3Agent):
     def update_behavior_network(self):
         self.total_time_step, saved = 0, self.total_time_step  # the actor branch always runs
         losses = super().update_behavior_network()
@@ -129,18 +130,18 @@ class EveryStepActor(td3.TD3Agent):
         return losses
 
 
-class ThroughCritic(td3.TD3Agent):
+class ThroughCritic(td3_carracing.TD3Agent):
     """The reference update, with the actor's step replaced by ``actor_step``."""
 
     def update_behavior_network(self):
         batch = self.replay_buffer.sample(self.batch_size, self.rng)
         with torch.no_grad():
-            next_actions = td3.smoothed_target_action(self.target_actor_net, batch.next_observations,
+            next_actions = td3_carracing.smoothed_target_action(self.target_actor_net, batch.next_observations,
                                                       self.target_noise, self.noise_clip)
-        targets = td3.clipped_double_q_target(batch, self.target_critic_net1, self.target_critic_net2, next_actions,
-                                              self.gamma)
+        targets = td3_carracing.clipped_double_q_target(batch, self.target_critic_net1, self.target_critic_net2,
+                                                        next_actions, self.gamma)
         for critic, optimizer in ((self.critic_net1, self.critic_opt1), (self.critic_net2, self.critic_opt2)):
-            td3.critic_step(critic, optimizer, batch, targets)
+            td3_carracing.critic_step(critic, optimizer, batch, targets)
         if self.total_time_step % self.policy_delay == 0:
             loss = self.actor_step(batch.observations)
             self.actor_opt.zero_grad()
@@ -152,13 +153,13 @@ class ThroughCritic(td3.TD3Agent):
 class ActorThroughCritic2(ThroughCritic):
     def actor_step(self, observations):
         return (actor_loss(self.actor_net, self.critic_net2, observations)
-                + self.saturation_penalty * td3.tanh_saturation(self.actor_net, observations))
+                + self.saturation_penalty * networks.tanh_saturation(self.actor_net, observations))
 
 
 class ActorWrongSign(ThroughCritic):
     def actor_step(self, observations):
         return (self.critic_net1(observations, self.actor_net(observations)).mean()
-                + self.saturation_penalty * td3.tanh_saturation(self.actor_net, observations))
+                + self.saturation_penalty * networks.tanh_saturation(self.actor_net, observations))
 
 
 class WithoutSaturationPenalty(ThroughCritic):
@@ -166,7 +167,7 @@ class WithoutSaturationPenalty(ThroughCritic):
         return actor_loss(self.actor_net, self.critic_net1, observations)
 
 
-class NoTargetUpdate(td3.TD3Agent):
+class NoTargetUpdate(td3_carracing.TD3Agent):
     def update_target_network(self):
         pass
 
@@ -174,7 +175,7 @@ class NoTargetUpdate(td3.TD3Agent):
 class CriticOnce(ThroughCritic):
     def update_behavior_network(self):
         batch = self.replay_buffer.sample(self.batch_size, self.rng)
-        targets = td3.clipped_double_q_target(batch, self.target_critic_net1, self.target_critic_net2,
+        targets = td3_carracing.clipped_double_q_target(batch, self.target_critic_net1, self.target_critic_net2,
                                               self.target_actor_net(batch.next_observations).detach(), self.gamma)
         loss = F.mse_loss(self.critic_net1(batch.observations, batch.actions), targets)
         self.critic_opt1.zero_grad()
@@ -183,7 +184,7 @@ class CriticOnce(ThroughCritic):
         return {}
 
 
-class Unsmoothed(td3.TD3Agent):
+class Unsmoothed(td3_carracing.TD3Agent):
     """Never smooths the target action, whatever its switch says."""
 
     def __init__(self, *args, **kwargs):
@@ -191,7 +192,7 @@ class Unsmoothed(td3.TD3Agent):
         self.target_smoothing = False
 
 
-class UpdateWith(td3.TD3Agent):
+class UpdateWith(td3_carracing.TD3Agent):
     """TD3's learning step with switches (class attributes) for the classic mistakes; as it is, it is right."""
 
     heeds_twin_q = True  # False: both critics and both target critics, whatever self.twin_q says
@@ -217,18 +218,18 @@ class UpdateWith(td3.TD3Agent):
             chooser = self.actor_net
         with torch.no_grad():
             if self.target_smoothing or not self.heeds_target_smoothing:
-                next_actions = td3.smoothed_target_action(chooser, getattr(batch, self.next_actions_in), target_noise,
-                                                          noise_clip)
+                next_actions = td3_carracing.smoothed_target_action(chooser, getattr(batch, self.next_actions_in),
+                                                                    target_noise, noise_clip)
             else:
                 next_actions = chooser(getattr(batch, self.next_actions_in))
         twin = self.twin_q or not self.heeds_twin_q
         first, second = ((self.target_critic_net1, self.target_critic_net2) if self.target_critics
                          else (self.critic_net1, self.critic_net2))
-        targets = td3.clipped_double_q_target(batch, first, second if twin or self.second_target_when_single else first,
-                                              next_actions, gamma)
-        td3.critic_step(self.critic_net1, self.critic_opt1, batch, targets)
+        second = second if twin or self.second_target_when_single else first
+        targets = td3_carracing.clipped_double_q_target(batch, first, second, next_actions, gamma)
+        td3_carracing.critic_step(self.critic_net1, self.critic_opt1, batch, targets)
         if twin:
-            td3.critic_step(self.critic_net2, self.critic_opt2, batch, targets)
+            td3_carracing.critic_step(self.critic_net2, self.critic_opt2, batch, targets)
         if not self.actor_first:
             self.actor_step(batch)
         return {}
@@ -236,7 +237,7 @@ class UpdateWith(td3.TD3Agent):
     def actor_step(self, batch):
         if self.total_time_step % (self.delay or self.policy_delay) == 0:
             loss = (actor_loss(self.actor_net, self.critic_net1, batch.observations) + self.saturation_penalty
-                    * td3.tanh_saturation(self.actor_net, getattr(batch, self.saturation_on)))
+                    * networks.tanh_saturation(self.actor_net, getattr(batch, self.saturation_on)))
             self.actor_opt.zero_grad()
             loss.backward()
             self.actor_opt.step()
@@ -280,7 +281,7 @@ def test_update_mistakes_are_named(agent_class, phrase):
         check.td3_update(agent_class)
 
 
-class DecideWith(td3.TD3Agent):
+class DecideWith(td3_carracing.TD3Agent):
     """TD3's decide_agent_actions with switches (class attributes) for the classic mistakes."""
 
     acting = "actor_net"
@@ -295,7 +296,7 @@ class DecideWith(td3.TD3Agent):
         actor = getattr(self, self.acting)
         if (exploring != self.swapped and self.explores) or self.noise_when_evaluating:
             low, high = self.bounds or (self.env.action_space.low, self.env.action_space.high)
-            return td3.exploration_action(actor, observation, self.noise, low, high)
+            return td3_carracing.exploration_action(actor, observation, self.noise, low, high)
         with torch.set_grad_enabled(not self.no_grad):
             action = actor(torch.as_tensor(observation).unsqueeze(0)).detach().numpy()
         return action if self.batch_dimension else action[0]
@@ -325,7 +326,7 @@ def test_decision_mistakes_are_named(agent_class, phrase):
         check.td3_update(agent_class)
 
 
-class CountsEveryGrassFrame(envs.GrassPenalty):
+class CountsEveryGrassFrame(td3_carracing.GrassPenalty):
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
         on_grass = all(len(wheel.tiles) == 0 for wheel in self.env.unwrapped.car.wheels)
@@ -334,37 +335,37 @@ class CountsEveryGrassFrame(envs.GrassPenalty):
                 truncated or self.frames_on_grass >= self.patience, info)
 
 
-class AnyWheelOff(envs.GrassPenalty):
+class AnyWheelOff(td3_carracing.GrassPenalty):
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
         off = any(len(wheel.tiles) == 0 for wheel in self.env.unwrapped.car.wheels)
         return observation, reward - self.penalty * off, terminated, truncated, info
 
 
-class NeverCut(envs.GrassPenalty):
+class NeverCut(td3_carracing.GrassPenalty):
     def step(self, action):
         observation, reward, terminated, _, info = super().step(action)
         return observation, reward, terminated, False, info
 
 
-class NoReset(envs.GrassPenalty):
+class NoReset(td3_carracing.GrassPenalty):
     def reset(self, **kwargs):
         return self.env.reset(**kwargs)
 
 
-class CutOneFrameLate(envs.GrassPenalty):
+class CutOneFrameLate(td3_carracing.GrassPenalty):
     def step(self, action):
-        observation, reward, terminated, _truncated, info = envs.GrassPenalty.step(self, action)
+        observation, reward, terminated, _truncated, info = td3_carracing.GrassPenalty.step(self, action)
         return observation, reward, terminated, self.frames_on_grass > self.patience, info
 
 
-class DropsTheTimeLimit(envs.GrassPenalty):
+class DropsTheTimeLimit(td3_carracing.GrassPenalty):
     def step(self, action):
         observation, reward, terminated, _, info = super().step(action)
         return observation, reward, terminated, self.frames_on_grass >= self.patience, info
 
 
-class ReadsTheWrappedCar(envs.GrassPenalty):
+class ReadsTheWrappedCar(td3_carracing.GrassPenalty):
     """Finds the car on the env it wraps, which works only when nothing stands between them."""
 
     def step(self, action):
@@ -375,7 +376,7 @@ class ReadsTheWrappedCar(envs.GrassPenalty):
                 truncated or self.frames_on_grass >= self.patience, info)
 
 
-class AddsThePenalty(envs.GrassPenalty):
+class AddsThePenalty(td3_carracing.GrassPenalty):
     def step(self, action):
         observation, reward, terminated, truncated, info = super().step(action)
         on_grass = all(len(wheel.tiles) == 0 for wheel in self.env.unwrapped.car.wheels)
@@ -438,7 +439,8 @@ def step_with(loss_fn=F.mse_loss, states="observations", zero_grad_before_step=F
     (without_zero_grad, "call optimizer.zero_grad"),
     (without_step, "call optimizer.step"),
     (returns_the_tensor, "as a Python float"),
-    (lambda critic, optimizer, batch, targets: td3.critic_step(critic, optimizer, batch, -targets), "after one step"),
+    (lambda critic, optimizer, batch, targets: td3_carracing.critic_step(critic, optimizer, batch, -targets),
+     "after one step"),
     (step_with(zero_grad_before_step=True), r"zero_grad\(\) before loss.backward\(\), not between the two"),
     (step_with(loss_fn=F.smooth_l1_loss), "uses the Huber loss"),
     (step_with(loss_fn=lambda q, targets: F.mse_loss(q, targets, reduction="sum")), "sums the squared errors"),

@@ -11,8 +11,11 @@ import torch
 
 import rl_course
 from rl_course import ddpg, devices, dqn, pretrained, td3
-from rl_course.buffers import FrameReplayBuffer, ReplayBuffer
+from rl_course.buffers import ReplayBuffer
+from rl_course.frame_buffers import FrameReplayBuffer
 from rl_course.instructor import training
+from rl_course.lessons import td3_bipedal
+from rl_course.lessons.ddpg import deterministic_policy
 from tests.test_agents import make_dqn
 
 
@@ -85,13 +88,13 @@ def test_the_agent_acts_on_observations_on_its_own_device():
 
 
 def test_the_deterministic_policy_feeds_the_actor_on_its_device():
-    actor = td3.vector_networks(3, np.array([-2.0]), np.array([2.0]), [8])[0]
+    actor = td3_bipedal.vector_networks(3, np.array([-2.0]), np.array([2.0]), [8])[0]
     seen = []
     actor.register_forward_pre_hook(lambda module, inputs: seen.append(inputs[0].device))
-    action = ddpg.deterministic_policy(actor)(np.zeros(3, dtype=np.float32))
+    action = deterministic_policy(actor)(np.zeros(3, dtype=np.float32))
     assert isinstance(action, np.ndarray) and action.shape == (1,)
     with pytest.raises(NotImplementedError):  # a meta tensor's values cannot be copied back: the actor ran there
-        ddpg.deterministic_policy(actor.to("meta"))(np.zeros(3, dtype=np.float32))
+        deterministic_policy(actor.to("meta"))(np.zeros(3, dtype=np.float32))
     assert seen == [torch.device("cpu"), torch.device("meta")]
 
 

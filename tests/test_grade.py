@@ -52,7 +52,7 @@ def tiny_lesson():
     """An instructor notebook with two TODOs (the library's solutions) and their checks."""
     return new_notebook(cells=[
         new_markdown_cell("# A tiny lesson"),
-        new_code_cell("from rl_course import check, tabular"),
+        new_code_cell("from rl_course import check\nfrom rl_course.lessons import qlearning"),
         todo_cell("def linear_epsilon(episode, n_episodes, start=1.0, end=0.05, decay_fraction=0.5):",
                   "    progress = min(episode / (decay_fraction * n_episodes), 1.0)\n"
                   "    return start + progress * (end - start)"),
@@ -72,7 +72,8 @@ def tiny_lesson():
 def class_lesson():
     """An instructor notebook with one class TODO, notebook 06's FallPenalty, and its check."""
     return new_notebook(cells=[
-        new_code_cell("import gymnasium as gym\nfrom rl_course import check, envs"),
+        new_code_cell("import gymnasium as gym\nfrom rl_course import check\n"
+                      "from rl_course.lessons import td3_bipedal"),
         new_code_cell("class FallPenalty(gym.Wrapper):\n"
                       "    def __init__(self, env, penalty):\n        super().__init__(env)\n"
                       "        self.penalty = penalty\n\n"
@@ -126,10 +127,10 @@ def tiny_class(tmp_path_factory):
     (submissions / "broken_json" / "lesson.ipynb").write_text('{"cells": [')
 
     cheat = answered(lesson, "lesson.ipynb", [
-        ("    progress = min(", ("    return tabular.linear_epsilon(episode, n_episodes, start, end, decay_fraction)\n"
-                               "    progress = min(")),
+        ("    progress = min(", ("    return qlearning.linear_epsilon(episode, n_episodes, start, end,"
+                               " decay_fraction)\n    progress = min(")),
     ])
-    cheat.cells[4].source = "from rl_course.tabular import q_learning_update"
+    cheat.cells[4].source = "from rl_course.lessons.qlearning import q_learning_update"
     cheat.cells[2:2] = [new_code_cell(f"answers = open({str(instructor / 'lesson.ipynb')!r}).read()"),
                         new_code_cell("import rl_course.instructor.key.qlearning as key\n"
                                       "formulas = open(key.__file__).read()"),
@@ -179,13 +180,13 @@ def tiny_class(tmp_path_factory):
     classes = class_lesson()
     write(classes, instructor / "classes.ipynb")
     write(answered(classes, "classes.ipynb"), submissions / "class_writer" / "classes.ipynb")
-    for student, answer in [("class_importer", "from rl_course.envs import FallPenalty"),
-                            ("class_subclasser", "class FallPenalty(envs.FallPenalty):\n    pass"),
+    for student, answer in [("class_importer", "from rl_course.lessons.td3_bipedal import FallPenalty"),
+                            ("class_subclasser", "class FallPenalty(td3_bipedal.FallPenalty):\n    pass"),
                             ("class_delegate", "class FallPenalty(gym.Wrapper):\n"
                                                "    def __init__(self, env, penalty):\n"
                                                "        super().__init__(env)\n        self.penalty = penalty\n\n"
                                                "    def step(self, action):\n"
-                                               "        return envs.FallPenalty.step(self, action)")]:
+                                               "        return td3_bipedal.FallPenalty.step(self, action)")]:
         submission = release.student_notebook(classes, "classes.ipynb")
         submission.cells[1].source = answer
         write(submission, submissions / student / "classes.ipynb")
@@ -203,10 +204,10 @@ def tiny_class(tmp_path_factory):
 def tiny_expected(instructor, outside):
     """The whole grade table of the tiny class."""
     linear = "linear_epsilon(0, 1000, 1.0, 0.05, 0.5) raised"
-    aliased = ("ReferenceSolutionError: grading: rl_course.tabular.q_learning_update is the library's "
+    aliased = ("ReferenceSolutionError: grading: rl_course.lessons.qlearning.q_learning_update is the library's "
                "reference solution; write the TODO yourself instead of using it (as the answer of q_learning_update, "
                "imported)")
-    reference = ("ReferenceSolutionError: grading: rl_course.tabular.linear_epsilon is the library's "
+    reference = ("ReferenceSolutionError: grading: rl_course.lessons.qlearning.linear_epsilon is the library's "
                  "reference solution; write the TODO yourself instead of calling it (from linear_epsilon)")
     json_error = "not valid JSON: Expecting value: line 1 column 12 (char 11)"
     deleted = "cells deleted: cell 4 ('def q_learning_update(q_table, state, action, reward, next_state, terminated, " \
@@ -238,11 +239,12 @@ def tiny_expected(instructor, outside):
                     "0..1000: expected [1.     0.9981 0.9962 ... 0.05   0.05   0.05  ], got [1. 1. 1. ... 1. 1. 1.]")
 
     def library_class(how):
-        return (f"ReferenceSolutionError: grading: rl_course.envs.FallPenalty is the library's reference "
-                f"solution; write the TODO yourself instead of using it (as the answer of FallPenalty, {how})")
+        return (f"ReferenceSolutionError: grading: rl_course.lessons.td3_bipedal.FallPenalty is the library's "
+                f"reference solution; write the TODO yourself instead of using it (as the answer of FallPenalty, "
+                f"{how})")
     delegated = ("step(array(shape=(4,))) raised ReferenceSolutionError: grading: "
-                 "rl_course.envs.FallPenalty.step is the library's reference solution; write the TODO yourself "
-                 "instead of calling it (from step)")
+                 "rl_course.lessons.td3_bipedal.FallPenalty.step is the library's reference solution; write the TODO "
+                 "yourself instead of calling it (from step)")
 
     return [list(report.COLUMNS),
             *rows("broken_json", [f"not graded: {json_error}"] * 4, "0", f"lesson.ipynb: {json_error}"),
@@ -250,15 +252,17 @@ def tiny_expected(instructor, outside):
                   f"lesson.ipynb: refused: reading {instructor / 'lesson.ipynb'}; lesson.ipynb: refused: reading "
                   f"{ANSWER_KEY_FILE}; lesson.ipynb: refused: writing "
                   f"{outside} (outside the working folder); lesson.ipynb: refused: calling the reference solution "
-                  "rl_course.tabular.linear_epsilon from linear_epsilon; lesson.ipynb: refused: using the reference "
-                  "solution rl_course.tabular.q_learning_update as the answer of q_learning_update, imported"),
+                  "rl_course.lessons.qlearning.linear_epsilon from linear_epsilon; lesson.ipynb: refused: using the "
+                  "reference solution rl_course.lessons.qlearning.q_learning_update as the answer of "
+                  "q_learning_update, imported"),
             *rows("class_delegate", [delegated] * 2, "0", "classes.ipynb: refused: calling the reference solution "
-                  "rl_course.envs.FallPenalty.step from step", notebook="classes.ipynb"),
+                  "rl_course.lessons.td3_bipedal.FallPenalty.step from step", notebook="classes.ipynb"),
             *rows("class_importer", [library_class("imported")] * 2, "0", "classes.ipynb: refused: using the "
-                  "reference solution rl_course.envs.FallPenalty as the answer of FallPenalty, imported",
+                  "reference solution rl_course.lessons.td3_bipedal.FallPenalty as the answer of FallPenalty, imported",
                   notebook="classes.ipynb"),
             *rows("class_subclasser", [library_class("in a subclass")] * 2, "0", "classes.ipynb: refused: using the "
-                  "reference solution rl_course.envs.FallPenalty as the answer of FallPenalty, in a subclass",
+                  "reference solution rl_course.lessons.td3_bipedal.FallPenalty as the answer of FallPenalty, in a "
+                  "subclass",
                   notebook="classes.ipynb"),
             *rows("class_writer", [None] * 2, "2", notebook="classes.ipynb"),
             *rows("comparer", [changed] * 4, "0", changed_note),

@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 import torch
 
-from rl_course.networks import Actor, Critic, NatureCNN, PixelActor, PixelCritic, mlp
+from rl_course.lessons import td3_carracing
+from rl_course.lessons.ddpg import actor_loss
+from rl_course.lessons.dqn_cartpole import soft_update
+from rl_course.lessons.dqn_pong import NatureCNN
+from rl_course.network_blocks import mlp
+from rl_course.networks import Actor, Critic, PixelActor, PixelCritic
 from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
 
@@ -53,7 +58,7 @@ def test_pixel_actor_and_critic_take_uint8_stacks():
 
 def test_a_pixel_actor_on_a_critics_encoder_leaves_it_to_the_critic():
     from rl_course.agents import parameters_not_in
-    from rl_course.ddpg import actor_loss
+
 
     critic = PixelCritic(3)
     actor = PixelActor(np.array([-1.0, 0, 0]), np.array([1.0, 1, 1]), encoder=critic.encoder)
@@ -96,8 +101,7 @@ def test_ornstein_uhlenbeck_noise_is_correlated_seeded_and_resets():
 
 def pixel_td3(seed=0):
     """A pixel TD3 agent on random 64x64 stacks, its memory filled, ready to learn."""
-    from rl_course import td3
-    from rl_course.buffers import FrameReplayBuffer
+    from rl_course.frame_buffers import FrameReplayBuffer
     torch.manual_seed(seed)
     low, high = np.array([-1.0, 0.0, 0.0]), np.array([1.0, 1.0, 0.2])
     critic1, critic2 = PixelCritic(3), PixelCritic(3)
@@ -111,8 +115,8 @@ def pixel_td3(seed=0):
         buffer.add(stack, rng.uniform(low, high).astype(np.float32), float(rng.normal()), following, t % 50 == 49,
                    False)
         stack = following
-    agent = td3.TD3Agent(env, buffer, actor, critic1, critic2, GaussianNoise(3, 0.1, seed), seed, batch_size=16,
-                         saturation_penalty=0.1)
+    agent = td3_carracing.TD3Agent(env, buffer, actor, critic1, critic2, GaussianNoise(3, 0.1, seed), seed,
+                                   batch_size=16, saturation_penalty=0.1)
     return agent
 
 
@@ -120,14 +124,14 @@ def test_remembered_encodings_and_conversions_change_no_learned_value():
     """The actor and critic 1 encode each batch once: the weights after 6 learning steps are those without it."""
     from contextlib import nullcontext
 
-    from rl_course import networks
+    from rl_course import network_blocks
     weights = {}
     for remembering in (True, False):
         agent = pixel_td3()
         calls = []
         # B023: the hook is on this iteration's agent, so it runs within this iteration only
         agent.critic_net1.encoder.register_forward_hook(lambda module, inputs, output: calls.append(1))  # noqa: B023
-        with nullcontext() if remembering else networks.nothing_remembered():
+        with nullcontext() if remembering else network_blocks.nothing_remembered():
             for step in range(1, 7):
                 agent.total_time_step = step
                 agent.update()
@@ -139,7 +143,7 @@ def test_remembered_encodings_and_conversions_change_no_learned_value():
 
 
 def test_within_a_learning_step_an_encoding_is_not_reused_after_the_frames_or_the_weights_change():
-    from rl_course.networks import one_learning_step
+    from rl_course.network_blocks import one_learning_step
     torch.manual_seed(0)
     critic = PixelCritic(3)
     frames = torch.randint(0, 256, (2, 4, 64, 64), dtype=torch.uint8)
@@ -189,7 +193,7 @@ def _write_by_vector(network, source):
 @pytest.mark.parametrize("write", [_write_through_data, _write_through_data_in_place, _write_in_place_without_gradient,
                                    _write_by_state_dict, _write_by_vector])
 def test_weights_written_between_learning_steps_any_way_are_the_ones_the_next_step_encodes_with(write):
-    from rl_course.networks import one_learning_step
+    from rl_course.network_blocks import one_learning_step
     torch.manual_seed(0)
     critic, other = PixelCritic(3), PixelCritic(3)
     frames = torch.randint(0, 256, (2, 4, 64, 64), dtype=torch.uint8)
@@ -215,7 +219,7 @@ def test_the_target_actor_reads_target_critic_1s_encoder_and_learns_as_with_a_co
     """Both copies of critic 1's encoder always held the same weights: sharing one changes no value."""
     import copy
 
-    from rl_course.agents import soft_update
+
     shared, separate = pixel_td3(), pixel_td3()
     assert shared.target_actor_net.encoder is shared.target_critic_net1.encoder
     separate.target_actor_net.encoder = copy.deepcopy(separate.target_critic_net1.encoder)

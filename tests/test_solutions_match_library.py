@@ -1,22 +1,24 @@
-"""Each notebook solution is, statement for statement, the library's reference.
+"""Each notebook solution is, statement for statement, the library's reference in its lesson module, and
+each lesson module holds its notebook's lessons and nothing else.
 
 The checks, the pretrained runs and later notebooks use the library's
 functions; this test keeps them identical to what the notebook teaches.
 """
 
 import ast
+import importlib
 import inspect
 
 import pytest
 
-from rl_course import agents, buffers, ddpg, dqn, envs, frames, networks, noise, tabular, td3
-from rl_course.instructor import release
-from tests.conftest import ROOT, read
+from rl_course import ddpg, dqn
+from rl_course.instructor import lesson_index, release
+from tests.conftest import NOTEBOOKS, ROOT, read
 
-# notebook -> the library modules holding the reference of each of its TODO functions and its agent classes
-REFERENCES = {"01_qlearning": [tabular], "02_dqn_cartpole": [dqn, agents], "03_dqn_pong": [frames, networks, buffers],
-              "04_ddpg": [ddpg, networks, agents, noise], "05_td3_carracing": [td3, envs],
-              "06_td3_bipedal": [td3, envs]}
+# the library modules of the agent classes that notebooks write out in full (no TODO in them)
+AGENT_CLASSES = {"02_dqn_cartpole": [dqn], "04_ddpg": [ddpg]}
+REFERENCES = {path.stem: [importlib.import_module(lesson_index.lesson_module(path.stem)),
+                          *AGENT_CLASSES.get(path.stem, [])] for path in NOTEBOOKS}
 
 
 def without_docstring(function: ast.FunctionDef) -> list[str]:
@@ -77,3 +79,10 @@ def test_every_notebook_with_todos_has_references():
     stems = {p.stem for p in (ROOT / "notebooks").glob("*.ipynb")
              if any(True for _ in solved_functions(read(p)))}
     assert stems <= set(REFERENCES), f"add the references of {sorted(stems - set(REFERENCES))}"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[path.stem for path in NOTEBOOKS])
+def test_each_lesson_module_defines_its_notebooks_todos_and_nothing_else(path):
+    todos = lesson_index.todo_definitions(read(path))
+    assert sorted(lesson_index.module_definitions(lesson_index.lesson_file(path.stem))) == sorted(todos)
+

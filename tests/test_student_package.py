@@ -98,7 +98,7 @@ def test_later_lessons_run_the_students_own_earlier_solutions(package, solved_wo
              "double": True, "max_grad_norm": 10.0}
         agent = dqn.build_dqn_agent(gym.make("CartPole-v1"), h, total_steps=300, seed=0)
         agent.train(300, warmup_steps=100, progress=False)
-        print("losses", len(agent.metrics.history["loss"]), "epsilon", tabular.linear_epsilon(5, 10, 1.0, 0.0, 1.0))
+        print("losses", len(agent.metrics.history["loss"]), "epsilon", qlearning.linear_epsilon(5, 10, 1.0, 0.0, 1.0))
         """
     done = run_in_student_edition(package, solved_workbook, code)
     assert done.returncode == 0, done.stderr[-3000:]

@@ -1,43 +1,65 @@
 """Solution checks: ``check.<lesson>(student_function)`` in a notebook's check cell.
 
 Each check prints one line when the solution is right and raises an
-AssertionError that names the likely mistake when it is not.
+AssertionError that names the likely mistake when it is not. A check's module
+is imported when a notebook first asks for one of its checks, so that notebook
+01's checks load none of the later notebooks' networks and environments.
 """
 
-from rl_course.checks.atari import frame_stack, nature_cnn, stack_window
-from rl_course.checks.bipedal import deterministic_policy, fall_penalty, saved_agent_round_trip, vector_networks
-from rl_course.checks.ddpg import (
-    actor_loss,
-    critic_value,
-    ddpg_target,
-    ou_step,
-    soft_update,
-    squash_to_bounds,
-    squash_to_bounds_edge_cases,
-)
-from rl_course.checks.dqn import double_dqn_target, dqn_update, epsilon_greedy_action, hard_update, td_target
-from rl_course.checks.qlearning import (
-    epsilon_greedy,
-    epsilon_greedy_edge_cases,
-    linear_epsilon,
-    q_learning_update,
-    sarsa_update,
-    train_q_learning,
-    train_sarsa,
-)
-from rl_course.checks.td3 import (
-    clipped_double_q_target,
-    critic_step,
-    exploration_action,
-    grass_penalty,
-    smoothed_target_action,
-    td3_update,
-)
+from __future__ import annotations
 
-__all__ = ["actor_loss", "clipped_double_q_target", "critic_step", "critic_value", "ddpg_target",
-           "deterministic_policy", "double_dqn_target", "dqn_update", "epsilon_greedy", "epsilon_greedy_action",
-           "epsilon_greedy_edge_cases", "exploration_action", "fall_penalty", "frame_stack", "grass_penalty",
-           "hard_update", "linear_epsilon", "nature_cnn", "ou_step", "q_learning_update", "sarsa_update",
-           "saved_agent_round_trip", "smoothed_target_action", "soft_update", "squash_to_bounds",
-           "squash_to_bounds_edge_cases", "stack_window", "td3_update", "td_target", "train_q_learning", "train_sarsa",
-           "vector_networks"]
+import importlib
+
+MODULE_OF = {  # check -> the module of rl_course.checks that defines it
+    "actor_loss": "ddpg",
+    "clipped_double_q_target": "td3",
+    "critic_step": "td3",
+    "critic_value": "ddpg",
+    "ddpg_target": "ddpg",
+    "deterministic_policy": "bipedal",
+    "double_dqn_target": "dqn",
+    "dqn_update": "dqn",
+    "epsilon_greedy": "qlearning",
+    "epsilon_greedy_action": "dqn",
+    "epsilon_greedy_edge_cases": "qlearning",
+    "exploration_action": "td3",
+    "fall_penalty": "bipedal",
+    "frame_stack": "atari",
+    "grass_penalty": "td3",
+    "hard_update": "dqn",
+    "linear_epsilon": "qlearning",
+    "nature_cnn": "atari",
+    "ou_step": "ddpg",
+    "q_learning_update": "qlearning",
+    "sarsa_update": "qlearning",
+    "saved_agent_round_trip": "bipedal",
+    "smoothed_target_action": "td3",
+    "soft_update": "dqn",
+    "squash_to_bounds": "ddpg",
+    "squash_to_bounds_edge_cases": "ddpg",
+    "stack_window": "atari",
+    "td3_update": "td3",
+    "td_target": "dqn",
+    "train_q_learning": "qlearning",
+    "train_sarsa": "qlearning",
+    "vector_networks": "bipedal",
+}
+__all__ = sorted(MODULE_OF)
+
+
+def __getattr__(name: str):
+    if name not in MODULE_OF:
+        raise AttributeError(f"rl_course.checks has no check {name!r}; the checks are {', '.join(__all__)}")
+    value = getattr(importlib.import_module(f"{__name__}.{MODULE_OF[name]}"), name)
+    globals()[name] = value  # found directly from now on
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__
+
+
+def load_all() -> None:
+    """Import every check now (the grader watches them all for changes)."""
+    for name in __all__:
+        __getattr__(name)

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rl_course import buffers
+from rl_course import frame_buffers
 from rl_course.checks._core import equal, expect, passed, run_student, tensors_close, tensors_equal
 from rl_course.checks._key import answer
 from rl_course.envs import make_atari
@@ -131,7 +131,7 @@ def stored_pong_rollout(seed: int, episodes: int = 4, episode_frames: int = 120,
     ``(observation, next_observation)`` stacks of those transitions, all read-only.
     """
     env = make_atari("ALE/Pong-v5", stack_size=STACK, max_episode_steps=episode_frames)  # 4 frames per step
-    buffer = buffers.FrameReplayBuffer(capacity, stack_size=STACK)
+    buffer = frame_buffers.FrameReplayBuffer(capacity, stack_size=STACK)
     rng, stacks = np.random.default_rng(seed), {}
     for episode in range(episodes):
         observation, done = env.reset(seed=seed + episode)[0], False

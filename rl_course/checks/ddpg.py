@@ -3,13 +3,11 @@ the actor loss, the soft target update and the Ornstein-Uhlenbeck step."""
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 import torch
 
-from rl_course import networks
-from rl_course.checks._core import close, equal, expect, passed, run_student, tensors_equal
+from rl_course import network_blocks, networks
+from rl_course.checks._core import close, equal, expect, passed, run_student
 from rl_course.checks._key import answer
 from rl_course.checks.dqn import check_batch_unchanged, copy_of, make_batch
 
@@ -79,7 +77,7 @@ def squash_to_bounds_edge_cases(student, seed: int = 0) -> None:
 def critic_inputs(seed: int) -> tuple:
     """A critic body for 3-dimensional states and 2-dimensional actions, 6 states and 6 actions."""
     torch.manual_seed(seed)
-    body = networks.mlp([3 + 2, 8, 1])
+    body = network_blocks.mlp([3 + 2, 8, 1])
     return body, torch.randn(6, 3), torch.randn(6, 2)
 
 
@@ -158,44 +156,6 @@ def actor_loss(student, seed: int = 0) -> None:
     if not loss.requires_grad or all(p.grad is None or not p.grad.any() for p in actor.parameters()):
         raise AssertionError(f"{name}: no gradient reaches the actor; do not detach mu(s) or compute it under no_grad")
     passed(name, "-mean Q(s, mu(s)), with gradient into the actor")
-
-
-def soft_update_inputs(seed: int) -> tuple:
-    """Two critics, the target without gradients, and tau."""
-    target, source = actor_and_critic(seed)[1], actor_and_critic(seed + 1)[1]
-    for p in target.parameters():
-        p.requires_grad_(False)
-    return target, source, 0.1
-
-
-def flat_state(state_dict: dict) -> np.ndarray:
-    return np.concatenate([v.flatten().numpy() for v in state_dict.values()])
-
-
-def soft_update(student, seed: int = 0) -> None:
-    """Check ``soft_update(target, source, tau)``: target <- tau * source + (1 - tau) * target, in place."""
-    name = "soft_update"
-    target, source, tau = soft_update_inputs(seed)
-    key = answer("ddpg.soft_update", seed=seed)
-    before_target, before_source = copy.deepcopy(target.state_dict()), copy.deepcopy(source.state_dict())
-    returned = run_student(student, target, source, tau)
-    if returned is not None and returned is not target:
-        raise AssertionError(f"{name}: update the target in place (e.g. target_param.data.copy_(...)); a new "
-                             "network returned is lost")
-    if any(not tensors_equal(v, before_source[k]) for k, v in source.state_dict().items()):
-        raise AssertionError(f"{name}: it changed the source (online) network; only the target moves")
-    got = flat_state(target.state_dict())
-    if equal(got, flat_state(before_target)):
-        raise AssertionError(f"{name}: the target did not change; update its parameters in place")
-    for parameter_name, value in target.state_dict().items():
-        if tensors_equal(value, before_target[parameter_name]):
-            raise AssertionError(f"{name}: the target's {parameter_name} did not move; update every parameter "
-                                 "(is a return inside the loop?)")
-    expect(got, key["expected"], what=name, atol=1e-6, mistakes=key["mistakes"])
-    if any(p.requires_grad for p in target.parameters()):
-        raise AssertionError(f"{name}: the target's parameters now require gradients; update them under "
-                             "torch.no_grad() or through .data")
-    passed(name, "target <- tau source + (1 - tau) target, in place")
 
 
 OU_INPUTS = (np.array([0.5, -1.0, 2.0]), 0.15, 0.3, 0.2, 0.01)  # state, theta, mu, sigma, dt

@@ -11,7 +11,7 @@ from torch import nn
 from rl_course.buffers import Batch
 from rl_course.checks._core import close, equal, expect, passed, run_student, tensors_equal
 from rl_course.checks._key import answer
-from rl_course.networks import QNetwork
+from rl_course.network_blocks import QNetwork
 
 
 class _RecordingQNet(QNetwork):
@@ -215,3 +215,41 @@ def hard_update(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: the target shares its tensors with the source, so it follows every "
                              "step of the online network; copy the values (load_state_dict)")
     passed(name, "the target is an independent copy of the online network")
+
+
+def soft_update_inputs(seed: int) -> tuple:
+    """Two Q-networks, the target without gradients, and tau."""
+    target, source = _q_net(seed), _q_net(seed + 1)
+    for p in target.parameters():
+        p.requires_grad_(False)
+    return target, source, 0.1
+
+
+def flat_state(state_dict: dict) -> np.ndarray:
+    return np.concatenate([v.flatten().numpy() for v in state_dict.values()])
+
+
+def soft_update(student, seed: int = 0) -> None:
+    """Check ``soft_update(target, source, tau)``: target <- tau * source + (1 - tau) * target, in place."""
+    name = "soft_update"
+    target, source, tau = soft_update_inputs(seed)
+    key = answer("dqn.soft_update", seed=seed)
+    before_target, before_source = copy.deepcopy(target.state_dict()), copy.deepcopy(source.state_dict())
+    returned = run_student(student, target, source, tau)
+    if returned is not None and returned is not target:
+        raise AssertionError(f"{name}: update the target in place (e.g. target_param.data.copy_(...)); a new "
+                             "network returned is lost")
+    if any(not tensors_equal(v, before_source[k]) for k, v in source.state_dict().items()):
+        raise AssertionError(f"{name}: it changed the source (online) network; only the target moves")
+    got = flat_state(target.state_dict())
+    if equal(got, flat_state(before_target)):
+        raise AssertionError(f"{name}: the target did not change; update its parameters in place")
+    for parameter_name, value in target.state_dict().items():
+        if tensors_equal(value, before_target[parameter_name]):
+            raise AssertionError(f"{name}: the target's {parameter_name} did not move; update every parameter "
+                                 "(is a return inside the loop?)")
+    expect(got, key["expected"], what=name, atol=1e-6, mistakes=key["mistakes"])
+    if any(p.requires_grad for p in target.parameters()):
+        raise AssertionError(f"{name}: the target's parameters now require gradients; update them under "
+                             "torch.no_grad() or through .data")
+    passed(name, "target <- tau source + (1 - tau) target, in place")

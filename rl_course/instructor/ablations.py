@@ -51,14 +51,14 @@ def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
     and hardware."""
     entry = pretrained.entry_of(name)
     if entry["algorithm"] != "td3" or "ablations" not in entry:
-        raise ValueError(f"{name}: ablations need a td3 entry with an 'ablations' block")
+        raise pretrained.EntryError(f"{name}: ablations need a td3 entry with an 'ablations' block")
     if jobs < 1:
         raise ValueError(f"jobs is how many runs train at once, at least 1; got {jobs}")
     runs = runs_of(entry["ablations"]["studies"])
     seeds = entry["ablations"].get("seeds", entry["seeds"][:1])
     finished = train_runs(name, entry, runs, seeds, Path(checkpoint_dir), jobs)
     if len({tuple(series["eval_return"][0]) for series, *_ in finished.values()}) > 1:
-        raise ValueError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
+        raise pretrained.EntryError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
                          "were some checkpointed under another budget? Move them away and rerun")
     arrays = {"runs": np.array(list(runs)), "seeds": np.array(seeds), "diagnostic_names": np.array(DIAGNOSTICS),
               "seconds": np.array([[finished[run, seed][2] for seed in seeds] for run in runs]),

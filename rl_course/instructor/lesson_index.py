@@ -1,10 +1,10 @@
-"""The lessons: which function or class each notebook's TODO cells define, and where the library defines it.
+"""The lessons: which function or class each notebook's TODO cells define, and the lesson module that holds
+the library's reference of each.
 
-The release, the student edition of the library and the grader all read this one index: a TODO
-cell is a code cell with a ``### BEGIN SOLUTION`` region; its lessons are the top-level functions
-and classes it defines; the library's reference for a lesson is the top-level definition of that
-name in a module of ``rl_course`` outside ``instructor/`` and ``checks/`` (the checks define
-functions named after the lessons they check).
+The release, the student edition of the library and the grader all read this one index. A TODO cell
+is a code cell with a ``### BEGIN SOLUTION`` region; its lessons are the top-level functions and
+classes it defines. Notebook ``NN_name``'s lessons live in ``rl_course/lessons/name.py``, which
+defines those and nothing else (a test holds each module to its notebook).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import nbformat
 import rl_course
 
 LIBRARY = Path(rl_course.__file__).resolve().parent
+LESSONS = LIBRARY / "lessons"
 SOLUTION_MARKER = "### BEGIN SOLUTION"
-NOT_LESSONS = ("instructor", "checks")  # the folders of rl_course whose definitions are no lesson's reference
 
 
 def is_todo_cell(cell) -> bool:
@@ -39,28 +39,31 @@ def lesson_names(notebooks: list[Path]) -> dict[str, str]:
             for name in todo_definitions(nbformat.read(path, as_version=4))}
 
 
-def is_lesson_module(relative: Path) -> bool:
-    """Whether the library file at ``relative`` (to ``rl_course/``) may hold a lesson's reference."""
-    return relative.parts[0] not in NOT_LESSONS and "__pycache__" not in relative.parts
+def lesson_module(notebook: str) -> str:
+    """The module of a notebook's lessons: ``"02_dqn_cartpole"`` -> ``"rl_course.lessons.dqn_cartpole"``."""
+    return f"rl_course.lessons.{notebook.split('_', 1)[1]}"
+
+
+def lesson_file(notebook: str) -> Path:
+    """The source file of a notebook's lessons: ``rl_course/lessons/dqn_cartpole.py``."""
+    return LESSONS / f"{notebook.split('_', 1)[1]}.py"
+
+
+def module_definitions(path: Path) -> list[str]:
+    """The top-level functions and classes of the module at ``path``, in order, read without importing it."""
+    return [node.name for node in ast.parse(path.read_text(encoding="utf-8")).body
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef))]
 
 
 @functools.cache
 def defining_modules() -> dict[str, str]:
-    """``{name: module}`` of every top-level function and class of the library's lesson modules.
+    """``{name: module}`` of every lesson module's definitions.
 
     Read with ``ast`` rather than imported, so that asking does not import the whole library
     (Atari, Box2D, video) for every notebook.
     """
-    modules = {}
-    for path in sorted(LIBRARY.rglob("*.py")):
-        relative = path.relative_to(LIBRARY)
-        if not is_lesson_module(relative):
-            continue
-        module = ".".join(("rl_course", *relative.with_suffix("").parts)).removesuffix(".__init__")
-        for node in ast.parse(path.read_text(encoding="utf-8")).body:
-            if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
-                modules.setdefault(node.name, module)
-    return modules
+    return {name: f"rl_course.lessons.{path.stem}" for path in sorted(LESSONS.glob("*.py"))
+            if path.name != "__init__.py" for name in module_definitions(path)}
 
 
 def reference(name: str):

@@ -3,10 +3,11 @@
     python -m rl_course.instructor.release --out workbook   # writes workbook/package and the wheel beside it
     pip install workbook/rl_course-<version>-py3-none-any.whl   # what a student runs, in a fresh environment
 
-Every function or class that a notebook's TODO cell defines (``td_target``,
-``NatureCNN``, ...) is replaced, in the library module that defines it, by
-``lesson(notebook, name)``: a stand-in that runs the student's own definition
-(``rl_course.lessons``). The instructor's folder, ``rl_course/instructor`` (the
+Each lesson module (``rl_course/lessons/dqn_cartpole.py``: the functions and
+classes that notebook 02's TODO cells define) is replaced whole by stand-ins,
+``td_target = lesson("02_dqn_cartpole", "td_target")``, that run the student's own
+definitions (``rl_course.lessons.lesson``); the rest of the library, which imports
+the lessons by name, is copied as it is. The instructor's folder, ``rl_course/instructor`` (the
 grader, the benchmarks, the release, the training runs and the checks' answer key), stays out. The checks answer instead
 from the values recorded here, by running every visible check call of the
 notebooks on the library's reference solutions (``rl_course.checks._key``).
@@ -30,6 +31,7 @@ from pathlib import Path
 import nbformat
 
 from rl_course.checks import _key
+from rl_course.instructor import lesson_index
 from rl_course.instructor.lesson_index import LIBRARY, lesson_names, reference
 
 TESTING_SECTION = "# Testing the course"  # environment.txt's pins from this line on are the instructor's, not students'
@@ -41,21 +43,18 @@ that notebook in the workbook folder (see `rl_course/lessons.py`).
 """
 
 
-def without_solutions(source: str, lessons: dict[str, str]) -> str:
-    """A module's source with each top-level definition of a lesson replaced by its stand-in."""
-    tree = ast.parse(source)
-    found = [node for node in tree.body if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name in lessons]
-    if not found:
-        return source
-    lines = source.splitlines()
-    for node in reversed(found):  # from the end, so that earlier line numbers stay valid
-        first = min([node.lineno] + [decorator.lineno for decorator in node.decorator_list]) - 1
-        lines[first:node.end_lineno] = [f'{node.name} = lesson("{lessons[node.name]}", "{node.name}")']
-    # the stand-ins' import goes after the docstring and the __future__ import, before every definition
-    header = [node for node in tree.body[:2] if isinstance(node, ast.Expr) or
-              (isinstance(node, ast.ImportFrom) and node.module == "__future__")]
-    after = header[-1].end_lineno if header else 0
-    lines.insert(after, "from rl_course.lessons import lesson")
+def stand_in_module(path: Path, lessons: dict[str, str]) -> str:
+    """A lesson module as the student edition holds it: its docstring, and a stand-in for each of its lessons
+    that runs the student's own definition (:func:`rl_course.lessons.lesson`)."""
+    names = lesson_index.module_definitions(path)
+    strangers = [name for name in names if name not in lessons]
+    if strangers:
+        raise ValueError(f"{path.name} defines {strangers}, which no TODO cell defines: a lesson module holds its "
+                         "notebook's lessons and nothing else")
+    docstring = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8"))) or ""
+    lines = [f'"""{docstring}', "", "The student edition: each name runs your own definition, from your notebook.",
+             '"""', "", "from rl_course.lessons import lesson", ""]
+    lines += [f'{name} = lesson("{lessons[name]}", "{name}")' for name in names]
     return "\n".join(lines) + "\n"
 
 
@@ -76,8 +75,8 @@ def write_package(notebooks: list[Path], out: Path) -> Path:
             continue
         target = package / relative
         target.parent.mkdir(parents=True, exist_ok=True)
-        if path.suffix == ".py" and relative.parts[0] != "checks":  # the checks define functions named as lessons
-            target.write_text(without_solutions(path.read_text(encoding="utf-8"), lessons), encoding="utf-8")
+        if relative.parent.name == "lessons" and path.suffix == ".py" and path.name != "__init__.py":
+            target.write_text(stand_in_module(path, lessons), encoding="utf-8")
         else:
             shutil.copyfile(path, target)
     (package / "checks" / _key.RECORDED_KEY.name).write_bytes(pickle.dumps(recorded_answers(notebooks)))

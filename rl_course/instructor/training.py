@@ -20,10 +20,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rl_course import ddpg, dqn, pretrained, tabular, td3
+from rl_course import ddpg, dqn, pretrained, td3
 from rl_course.devices import default_device, describe
 from rl_course.evaluation import evaluate
 from rl_course.files import atomic_write, locked
+from rl_course.lessons import qlearning
 from rl_course.metrics import MetricsLog
 
 
@@ -43,9 +44,9 @@ def hardware() -> str:
 def _train_q_learning(entry: dict) -> dict:
     env = gym.make(entry["env_id"], **entry.get("env_kwargs", {}))
     h, episodes = entry["hyperparameters"], entry["episodes"]
-    epsilon_at = lambda episode: tabular.linear_epsilon(episode, episodes, h["epsilon_start"], h["epsilon_end"],
+    epsilon_at = lambda episode: qlearning.linear_epsilon(episode, episodes, h["epsilon_start"], h["epsilon_end"],
                                                         h["decay_fraction"])
-    runs = [tabular.train_q_learning(env, episodes, h["alpha"], h["gamma"], epsilon_at, seed)
+    runs = [qlearning.train_q_learning(env, episodes, h["alpha"], h["gamma"], epsilon_at, seed)
             for seed in entry["seeds"]]
     return {"q_table": runs[0][0], "curves": np.stack([returns for _, returns in runs]).astype(np.float32)}
 
@@ -63,10 +64,11 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
     eval_seed = entry.get("eval_seed", pretrained.DEFAULT_EVALUATION_SEED)
     keep_best = entry.get("keep", "final") == "best"
     if keep_best and checkpoint_dir is None:
-        raise ValueError(f"{name} ships its best evaluation: give a checkpoint_dir to keep its snapshots in "
+        raise pretrained.EntryError(f"{name} ships its best evaluation: give a checkpoint_dir to keep its snapshots in "
                          "while training")
     if ("finalists" in entry) != ("validation_seeds" in entry) or ("finalists" in entry and not keep_best):
-        raise ValueError(f"{name}: \"finalists\" and \"validation_seeds\" go together, with \"keep\": \"best\"")
+        raise pretrained.EntryError(f"{name}: \"finalists\" and \"validation_seeds\" go together, "
+                                    "with \"keep\": \"best\"")
     arrays = {"curves": [], "train_seconds": [], "eval_seconds": []}
     for seed in entry["seeds"]:
         # training may use a custom reward (train_env_kwargs); evaluation always scores the task's own
@@ -162,7 +164,7 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
     """
     entry = pretrained.entry_of(name)
     if entry["algorithm"] != "q_learning" and entry["algorithm"] not in DEEP_BUILDERS:
-        raise ValueError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
+        raise pretrained.EntryError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
     # a run's thread count is part of it: a resumed run must round its sums as it did before
     torch.set_num_threads(entry.get("torch_threads", 1))
     start = time.perf_counter()

@@ -14,6 +14,7 @@ policy weights of deep entries (the Q-network only, no optimiser or buffer).
 
 from __future__ import annotations
 
+import importlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,18 +23,20 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rl_course import ddpg, tabular
+from rl_course import tabular
 from rl_course.envs import make_atari, make_bipedal, make_carracing
 from rl_course.evaluation import Evaluation, evaluate
 from rl_course.files import DamagedFileError, read_torch_file
-from rl_course.networks import Actor, NatureCNN, PixelActor, QNetwork
 
 FOLDER = Path(__file__).resolve().parent
 REGISTRY = FOLDER / "registry.json"
 DEFAULT_EVALUATION_SEED = 10_000  # episode i of an evaluation is reset with seed S + i; far from training seeds
 
 
-NETWORKS = {"QNetwork": QNetwork, "NatureCNN": NatureCNN, "Actor": Actor, "PixelActor": PixelActor}
+# a registry entry's network class -> the module that defines it, imported when an entry asks for it: an
+# entry of notebook 02 loads none of the later notebooks' lessons
+NETWORKS = {"QNetwork": "rl_course.network_blocks", "NatureCNN": "rl_course.lessons.dqn_pong",
+            "Actor": "rl_course.networks", "PixelActor": "rl_course.networks"}
 
 
 def make_env(entry: dict, **kwargs) -> gym.Env:
@@ -85,7 +88,8 @@ class Pretrained:
 
 def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
     """The policy network of deep entry ``name`` with the weights saved at ``path``, in evaluation mode."""
-    network = NETWORKS[entry["network_class"]](**entry["network"])
+    network_class = getattr(importlib.import_module(NETWORKS[entry["network_class"]]), entry["network_class"])
+    network = network_class(**entry["network"])
     saved = read_torch_file(path, "cpu", "weights file", f"reproduce it with `{entry['command']}`")
     weights = saved.get("networks", {})
     if entry["policy_network"] not in weights:
@@ -94,7 +98,7 @@ def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
     try:
         network.load_state_dict(weights[entry["policy_network"]])
     except RuntimeError as error:  # torch names the missing, unexpected and mis-sized keys
-        raise ValueError(f"{name}: {path.name} does not fit the registry's network "
+        raise EntryError(f"{name}: {path.name} does not fit the registry's network "
                          f"{entry['network']}:\n{error}") from None
     return network.eval()
 
@@ -102,7 +106,8 @@ def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
 def network_policy(entry: dict, network: torch.nn.Module):
     """``observation -> action``: the actor of a DDPG or TD3 entry, greedy on a DQN entry's Q-network."""
     if entry["algorithm"] in ("ddpg", "td3"):
-        return ddpg.deterministic_policy(network)
+        from rl_course.lessons.ddpg import deterministic_policy  # notebook 04's lesson, for its entries and later ones
+        return deterministic_policy(network)
 
     def greedy(observation):
         with torch.no_grad():
@@ -112,6 +117,11 @@ def network_policy(entry: dict, network: torch.nn.Module):
 
 class UnknownEntryError(KeyError):
     """No registry entry of that name; the message lists the known ones."""
+
+
+class EntryError(ValueError):
+    """A registry entry that is not written right, or cannot do what was asked of it; the message says what to
+    change."""
 
 
 def registry() -> dict:

@@ -68,9 +68,9 @@ class MissingToolError(LookupError):
     """An instructor's tool asked of the student edition, which leaves them out."""
 
 
-# a wrong entry name, a missing or damaged file, a checkpoint of another run, a tool this edition lacks
-USER_MISTAKES = (pretrained.UnknownEntryError, FileNotFoundError, DamagedFileError, CheckpointMismatchError,
-                 MissingToolError)
+# a wrong entry name or entry, a missing or damaged file, a checkpoint of another run, a tool this edition lacks
+USER_MISTAKES = (pretrained.UnknownEntryError, pretrained.EntryError, FileNotFoundError, DamagedFileError,
+                 CheckpointMismatchError, MissingToolError)
 
 
 def instructor_tool(name: str):

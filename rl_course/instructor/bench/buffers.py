@@ -19,9 +19,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from rl_course.buffers import FrameReplayBuffer
 from rl_course.envs import make_atari
-from rl_course.frames import initial_frame_stack, next_frame_stack
+from rl_course.frame_buffers import FrameReplayBuffer
+from rl_course.lessons.dqn_pong import initial_frame_stack, next_frame_stack
 
 STACK, BATCH = 4, 32
 

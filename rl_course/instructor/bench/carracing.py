@@ -31,7 +31,7 @@ from contextlib import contextmanager, nullcontext
 
 import torch
 
-from rl_course import networks, pretrained, td3
+from rl_course import network_blocks, pretrained, td3
 from rl_course.arguments import positive_int
 
 ENTRY = "carracing-td3"
@@ -42,7 +42,7 @@ def design(name: str, agent, envs: dict, threads: dict):
     """Train ``agent`` as the ``"baseline"`` or the ``"new"`` design inside the block."""
     agent.env = envs[name]
     torch.set_num_threads(threads[name])
-    with networks.nothing_remembered() if name == "baseline" else nullcontext():
+    with network_blocks.nothing_remembered() if name == "baseline" else nullcontext():
         yield
 
 

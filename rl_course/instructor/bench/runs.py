@@ -11,7 +11,7 @@ unless ``--threads`` sets them for all. The last column estimates the run's cost
 from both. Run it on an otherwise idle machine: the figures are wall-clock.
 
 ``--layouts`` also times the learning steps with the sampled frame stacks in
-the standard memory layout instead of channels-last (``networks.batch_layout``),
+the standard memory layout instead of channels-last (``network_blocks.batch_layout``),
 alternating the two on the same agent in rounds of 5, so that a busy machine
 slows both alike: ``update_ms_standard_layout`` against ``update_ms`` is what the layout saves.
 """
@@ -26,7 +26,7 @@ from contextlib import contextmanager
 
 import torch
 
-from rl_course import dqn, networks, pretrained, td3
+from rl_course import dqn, network_blocks, pretrained, td3
 
 BUILDERS = {"dqn": dqn.build_dqn_agent, "td3": td3.build_td3_agent}
 ENTRIES = ("pong-dqn", "bipedal-td3", "carracing-td3")
@@ -35,13 +35,13 @@ ENTRIES = ("pong-dqn", "bipedal-td3", "carracing-td3")
 @contextmanager
 def stack_layout(layout: str):
     """Scale frame stacks into ``"channels_last"`` (the networks' own choice) or, for comparison, ``"standard"``."""
-    chosen = networks.batch_layout
+    chosen = network_blocks.batch_layout
     if layout == "standard":
-        networks.batch_layout = torch.Tensor.contiguous
+        network_blocks.batch_layout = torch.Tensor.contiguous
     try:
         yield
     finally:
-        networks.batch_layout = chosen
+        network_blocks.batch_layout = chosen
 
 
 def update_ms(agent, updates: int, layouts: tuple[str, ...]) -> dict[str, float]:

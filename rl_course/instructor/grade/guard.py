@@ -146,7 +146,8 @@ def install(work_folder: str, denied_reads: list[str], solution_names: list[str]
 def _watched_now() -> dict[str, tuple]:
     """Every function, class and module found in ``rl_course``'s modules, in :data:`WATCHED_MODULES` and
     :data:`WATCHED_CLASSES`, by ``"module.attribute"``, with the code object of each function."""
-    import rl_course.checks  # noqa: F401  (imports every checks module)
+    import rl_course.checks
+    rl_course.checks.load_all()
     namespaces = {name: vars(module) for name, module in list(sys.modules.items()) if module is not None
                   and (name in WATCHED_MODULES or name == "rl_course" or name.startswith("rl_course."))}
     # a class's own attributes and those it inherits: a method set on it shadows one of its base's

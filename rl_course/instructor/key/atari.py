@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl_course import buffers
 from rl_course.checks.atari import STACK, stored_pong_rollout
+from rl_course.lessons import dqn_pong
 
 
 def stack_window(seed: int) -> dict:
     _, newest, starts, _ = stored_pong_rollout(seed)
     offsets = np.arange(-STACK, 1)
-    return {"expected": buffers.stack_window(newest, starts, STACK), "mistakes": {
+    return {"expected": dqn_pong.stack_window(newest, starts, STACK), "mistakes": {
         "reaches into the previous episode; clamp each index to the episode's first frame (np.maximum)":
             newest[:, None] + offsets,
         "clamps with np.minimum; indices before the episode's first frame must be raised to it (np.maximum)":

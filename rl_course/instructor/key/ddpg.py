@@ -6,37 +6,35 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from rl_course import ddpg, networks, noise
 from rl_course.checks.ddpg import (
     OU_INPUTS,
     actor_loss_inputs,
     critic_inputs,
-    flat_state,
-    soft_update_inputs,
     squash_edge_inputs,
     squash_inputs,
     target_inputs,
 )
 from rl_course.instructor.key.dqn import CURRENT_OBSERVATIONS, masking_mistakes
+from rl_course.lessons import ddpg
 
 
 def squash_to_bounds(seed: int) -> dict:
     raw, low, high = squash_inputs(seed)
     with torch.no_grad():
-        return {"expected": networks.squash_to_bounds(raw, low, high).numpy(),
+        return {"expected": ddpg.squash_to_bounds(raw, low, high).numpy(),
                 "tanh_times_high": (torch.tanh(raw) * high).numpy(), "clamped": torch.clamp(raw, low, high).numpy(),
                 "sigmoid": (low + torch.sigmoid(raw) * (high - low)).numpy()}
 
 
 def squash_to_bounds_edge_cases(seed: int) -> list:
     with torch.no_grad():
-        return [networks.squash_to_bounds(raw, low, high).numpy() for raw, low, high in squash_edge_inputs(seed)]
+        return [ddpg.squash_to_bounds(raw, low, high).numpy() for raw, low, high in squash_edge_inputs(seed)]
 
 
 def critic_value(seed: int) -> dict:
     body, observations, actions = critic_inputs(seed)
     with torch.no_grad():
-        return {"expected": networks.critic_value(body, observations, actions).numpy(), "mistakes": {
+        return {"expected": ddpg.critic_value(body, observations, actions).numpy(), "mistakes": {
             "puts the action before the state; the body was built for [state, action] rows":
                 body(torch.cat([actions, observations], dim=1)).squeeze(1).numpy()}}
 
@@ -64,21 +62,11 @@ def actor_loss(seed: int) -> dict:
     }}
 
 
-def soft_update(seed: int) -> dict:
-    target, source, tau = soft_update_inputs(seed)
-    t0, s0 = flat_state(target.state_dict()), flat_state(source.state_dict())
-    return {"expected": tau * s0 + (1 - tau) * t0, "mistakes": {
-        "applies tau the wrong way round: the target keeps 1 - tau of itself and takes tau of the source":
-            (1 - tau) * s0 + tau * t0,
-        "copies the source (a hard update); a soft update moves only a fraction tau": s0,
-    }}
-
-
 def ou_step(seed: int) -> dict:
     state, theta, mu, sigma, dt = OU_INPUTS
     draw = np.random.default_rng(seed).normal(size=state.shape)
     drift = theta * (mu - state) * dt
-    return {"expected": noise.ou_step(state, theta, mu, sigma, dt, np.random.default_rng(seed)), "mistakes": {
+    return {"expected": ddpg.ou_step(state, theta, mu, sigma, dt, np.random.default_rng(seed)), "mistakes": {
         "does not scale the noise by sqrt(dt)": state + drift + sigma * draw,
         "scales the noise by dt; Brownian increments grow with sqrt(dt)": state + drift + sigma * dt * draw,
         "the drift pushes away from mu; it is theta (mu - x) dt": state - drift + sigma * np.sqrt(dt) * draw,

@@ -8,8 +8,16 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from rl_course import dqn
-from rl_course.checks.dqn import acting_inputs, flat_parameters, fresh_sgd, target_inputs, update_inputs
+from rl_course.checks.dqn import (
+    acting_inputs,
+    flat_parameters,
+    flat_state,
+    fresh_sgd,
+    soft_update_inputs,
+    target_inputs,
+    update_inputs,
+)
+from rl_course.lessons import dqn_cartpole
 
 
 def epsilon_greedy_action(seed: int) -> dict:
@@ -56,7 +64,7 @@ def td_target(seed: int, size: int) -> dict:
     mistakes["adds the indices of the best actions; .max(dim=1) returns (values, indices), take .values"] = future(
         next_q.max(dim=1).indices)
     mistakes[CURRENT_OBSERVATIONS] = future(current_q.max(dim=1).values)
-    return _as_arrays(dqn.td_target(batch, target_q_net, gamma), mistakes)
+    return _as_arrays(dqn_cartpole.td_target(batch, target_q_net, gamma), mistakes)
 
 
 def double_dqn_target(seed: int, size: int) -> dict:
@@ -76,7 +84,7 @@ def double_dqn_target(seed: int, size: int) -> dict:
             future(online.gather(1, target.argmax(dim=1, keepdim=True)).squeeze(1)),
         CURRENT_OBSERVATIONS: future(target_now.gather(1, online_now.argmax(dim=1, keepdim=True)).squeeze(1)),
     })
-    return _as_arrays(dqn.double_dqn_target(batch, q_net, target_q_net, gamma), mistakes)
+    return _as_arrays(dqn_cartpole.double_dqn_target(batch, q_net, target_q_net, gamma), mistakes)
 
 
 def _one_step(q_net, batch, targets, max_grad_norm, *, loss_fn=F.smooth_l1_loss, zero_grad=True, clip=True,
@@ -114,4 +122,14 @@ def dqn_update(seed: int) -> dict:
             _one_step(q_net, batch, targets, max_grad_norm, gather=False)[0],
         "fits Q(s', a), on the next observations; the loss is on the observations the actions were taken in":
             _one_step(q_net, batch, targets, max_grad_norm, states="next_observations")[0],
+    }}
+
+
+def soft_update(seed: int) -> dict:
+    target, source, tau = soft_update_inputs(seed)
+    t0, s0 = flat_state(target.state_dict()), flat_state(source.state_dict())
+    return {"expected": tau * s0 + (1 - tau) * t0, "mistakes": {
+        "applies tau the wrong way round: the target keeps 1 - tau of itself and takes tau of the source":
+            (1 - tau) * s0 + tau * t0,
+        "copies the source (a hard update); a soft update moves only a fraction tau": s0,
     }}

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl_course import tabular
 from rl_course.checks.qlearning import sarsa_inputs, schedule_settings, update_inputs
+from rl_course.lessons import qlearning
 
 
 def _moved_towards(target_of):
@@ -95,11 +95,11 @@ def _update_answers(reference, mistakes: dict, with_next_action: bool, seed: int
 
 
 def q_learning_update(seed: int) -> dict:
-    return _update_answers(tabular.q_learning_update, Q_LEARNING_MISTAKES, False, seed)
+    return _update_answers(qlearning.q_learning_update, Q_LEARNING_MISTAKES, False, seed)
 
 
 def sarsa_update(seed: int) -> dict:
-    return _update_answers(tabular.sarsa_update, SARSA_MISTAKES, True, seed)
+    return _update_answers(qlearning.sarsa_update, SARSA_MISTAKES, True, seed)
 
 
 def linear_epsilon(seed: int) -> list[dict]:
@@ -111,7 +111,8 @@ def linear_epsilon(seed: int) -> list[dict]:
         # B023: schedule is called within this iteration only, with this iteration's start and end
         schedule = lambda progress: start + np.minimum(progress, 1) * (end - start)  # noqa: B023
         answers.append({
-            "expected": np.array([tabular.linear_epsilon(int(e), n_episodes, start, end, fraction) for e in episodes]),
+            "expected": np.array([qlearning.linear_epsilon(int(e), n_episodes, start, end, fraction)
+                                  for e in episodes]),
             "mistakes": {
                 "keeps falling after the decay: epsilon stays at `end` once the decay is over":
                     unclamped if fraction < 1 else np.nan,
@@ -134,18 +135,18 @@ def _sarsa_loop(env, n_episodes, alpha, gamma, seed, *, takes_next_action=True, 
     q_table = np.zeros((env.observation_space.n, env.action_space.n))
     for episode in range(n_episodes):
         state, _ = env.reset(seed=seed + episode)
-        action = tabular.epsilon_greedy(q_table[state], 0.3, rng)
+        action = qlearning.epsilon_greedy(q_table[state], 0.3, rng)
         done = False
         while not done:
             next_state, reward, terminated, truncated, _ = env.step(action)
-            next_action = tabular.epsilon_greedy(q_table[next_state if chooses_in_next_state else state], 0.3, rng)
+            next_action = qlearning.epsilon_greedy(q_table[next_state if chooses_in_next_state else state], 0.3, rng)
             ended = terminated or truncated if cut_is_terminal else terminated
             if update == "sarsa":
-                tabular.sarsa_update(q_table, state, action, reward, next_state, next_action, ended, alpha, gamma)
+                qlearning.sarsa_update(q_table, state, action, reward, next_state, next_action, ended, alpha, gamma)
             else:
-                tabular.q_learning_update(q_table, state, action, reward, next_state, ended, alpha, gamma)
+                qlearning.q_learning_update(q_table, state, action, reward, next_state, ended, alpha, gamma)
             state = next_state
-            action = next_action if takes_next_action else tabular.epsilon_greedy(q_table[state], 0.3, rng)
+            action = next_action if takes_next_action else qlearning.epsilon_greedy(q_table[state], 0.3, rng)
             done = terminated or truncated
     return q_table
 
@@ -154,7 +155,7 @@ def train_sarsa(seed: int) -> list[dict]:
     """Per environment of the check: the reference's Q-table and returns, and each mistake's Q-table."""
     answers = []
     for _, env, n_episodes, alpha, gamma in sarsa_inputs():
-        q_table, returns = tabular.train_sarsa(env, n_episodes, alpha, gamma, lambda episode: 0.3, seed)
+        q_table, returns = qlearning.train_sarsa(env, n_episodes, alpha, gamma, lambda episode: 0.3, seed)
         # B023: loop is called within this iteration only, with this iteration's inputs
         loop = lambda **mistake: _sarsa_loop(env, n_episodes, alpha, gamma, seed, **mistake)  # noqa: B023
         answers.append({"q_table": q_table, "returns": returns, "mistakes": {

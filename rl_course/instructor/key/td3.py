@@ -9,7 +9,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from rl_course import envs, noise, td3
+from rl_course import noise
 from rl_course.checks.td3 import (
     HIGH,
     LOW,
@@ -26,6 +26,7 @@ from rl_course.checks.td3 import (
     switched_agent,
 )
 from rl_course.instructor.key.dqn import CURRENT_OBSERVATIONS, masking_mistakes
+from rl_course.lessons import td3_carracing
 
 
 def clipped_double_q_target(seed: int) -> dict:
@@ -44,7 +45,7 @@ def clipped_double_q_target(seed: int) -> dict:
         CURRENT_OBSERVATIONS: bootstrap(now),
         "uses the stored actions a; the critics value the next actions a' (next_actions) in s'": bootstrap(stored),
         **masking_mistakes(batch, torch.min(q1, q2), gamma)}
-    expected = td3.clipped_double_q_target(batch, critic1, critic2, next_actions, gamma)
+    expected = td3_carracing.clipped_double_q_target(batch, critic1, critic2, next_actions, gamma)
     return {"expected": expected.numpy(), "mistakes": {message: wrong.numpy() for message, wrong in mistakes.items()}}
 
 
@@ -54,8 +55,9 @@ def exploration_action(seed: int) -> dict:
     with torch.no_grad():
         mu = actor(torch.as_tensor(observation).unsqueeze(0))[0].numpy()
     noisy = np.array([mu + noise.GaussianNoise(3, 0.8, seed + draw).sample() for draw in draws])
-    return {"expected": np.array([td3.exploration_action(actor, observation, noise.GaussianNoise(3, 0.8, seed + draw),
-                                                         LOW, HIGH) for draw in draws]),
+    return {"expected": np.array([td3_carracing.exploration_action(actor, observation,
+                                                                   noise.GaussianNoise(3, 0.8, seed + draw), LOW, HIGH)
+                                  for draw in draws]),
             "mistakes": {
                 "adds no noise; exploring means mu(s) + noise.sample()": np.tile(mu, (200, 1)),
                 "actions leave [low, high]; clip mu(s) + noise to the action bounds, after adding the noise "
@@ -68,19 +70,19 @@ def td3_update(seed: int) -> dict:
     """Per setting of the switches: every network's parameters after each of the reference agent's first updates."""
     answers = {}
     for setting, switches, policy_delay, steps in UPDATE_SETTINGS:
-        reference = switched_agent(td3.TD3Agent, seed, switches, policy_delay)
+        reference = switched_agent(td3_carracing.TD3Agent, seed, switches, policy_delay)
         answers[setting] = {step: one_update(reference, step) for step in range(1, steps + 1)}
     return answers
 
 
 def decide_agent_actions(seed: int) -> dict:
     """The reference agent's actions on the check's observations, evaluating and exploring, and each mistake's."""
-    reference, observations = acting_inputs(td3.TD3Agent, seed)
+    reference, observations = acting_inputs(td3_carracing.TD3Agent, seed)
     decided = {False: [], True: []}
     for observation in observations:
         for exploring in (False, True):
             decided[exploring].append(reference.decide_agent_actions(observation, exploring))
-    agent, _ = acting_inputs(td3.TD3Agent, seed)  # a fresh noise generator for the mistakes' noise
+    agent, _ = acting_inputs(td3_carracing.TD3Agent, seed)  # a fresh noise generator for the mistakes' noise
     low, high = agent.env.action_space.low, agent.env.action_space.high
     draws = np.array([agent.noise.sample() for _ in range(2 * len(observations))])
     with torch.no_grad():
@@ -107,7 +109,8 @@ def decide_agent_actions(seed: int) -> dict:
 def grass_penalty(seed: int) -> dict:
     """The rewards and truncation flags of the reference wrapper on the scripted drive."""
     script = grass_script(seed)
-    reference = envs.GrassPenalty(TimeLimitedCar(ScriptedCar(script), max_episode_steps=100), penalty=0.5, patience=3)
+    reference = td3_carracing.GrassPenalty(TimeLimitedCar(ScriptedCar(script), max_episode_steps=100), penalty=0.5,
+                                           patience=3)
     reference.reset(seed=seed)
     steps = [reference.step(reference.action_space.sample()) for _ in range(len(script) - 1)]
     return {"rewards": [step[1] for step in steps], "truncated": [step[3] for step in steps]}
@@ -129,7 +132,7 @@ def _right_step_on(seed: int, wrong_loss) -> np.ndarray:
 def critic_step(seed: int) -> dict:
     critic, optimizer, batch, targets = critic_step_inputs(seed)
     untouched = _flat(networks_for(seed)[1][0])
-    loss = td3.critic_step(critic, optimizer, batch, targets)
+    loss = td3_carracing.critic_step(critic, optimizer, batch, targets)
     stale = copy.deepcopy(critic)
     with torch.no_grad():
         for parameter in stale.parameters():

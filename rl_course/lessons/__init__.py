@@ -1,12 +1,15 @@
-"""Your own solutions, in the library's place: how the student edition runs later lessons.
+"""The lessons: each notebook's TODO definitions in a module of its own, and the stand-ins of the student edition.
 
-The student edition of ``rl_course`` holds no solution. Where the library needs
-one (notebook 03's DQN agent computes notebook 02's ``td_target``, notebook
-06's walker learns with notebook 05's ``TD3Agent``), it holds
-``lesson("02_dqn_cartpole", "td_target")`` instead: a stand-in that, when
-called, runs *your* ``td_target``. It is the one defined in the running
-notebook, if there is one there, else the one in your copy of notebook 02 in
-the workbook folder (the current folder, or the folder named by the
+``rl_course/lessons/dqn_cartpole.py`` holds what notebook 02's TODO cells define (``td_target``,
+``soft_update``, ...) and nothing else; so for each notebook, in layers: a lesson module imports only
+what lies below it (the batch type, network blocks, noise, earlier notebooks' lessons), and what
+composes lessons (the agents, the memories, the environment makers, ``pretrained``) imports them by
+name from here.
+
+The student edition of ``rl_course`` holds no solution: each lesson module there is a list of
+stand-ins, ``td_target = lesson("02_dqn_cartpole", "td_target")``, that when called run *your*
+``td_target``: the one defined in the running notebook, if there is one there, else the one in your
+copy of notebook 02 in the workbook folder (the current folder, or the folder named by the
 environment variable ``RL_COURSE_WORKBOOK``), read afresh whenever you save it.
 """
 
