@@ -109,7 +109,8 @@ def test_command_line_writes_the_edition_and_reports_bad_input(tmp_path):
                           capture_output=True, text=True, cwd=ROOT)
     assert done.returncode == 0, done.stderr
     written = sorted(p.name for p in (tmp_path / "out").glob("*.ipynb"))
-    assert (tmp_path / "out" / "package" / "rl_course" / "lessons.py").exists()  # the library's student edition
+    assert (tmp_path / "out" / "package" / "rl_course" / "lessons" / "__init__.py").exists()  # the student library
+    assert (tmp_path / "out" / "rl_course-0.1.0-py3-none-any.whl").exists()  # and its wheel
     assert written == sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb"))
     empty = subprocess.run([sys.executable, "-m", "rl_course.instructor.release", "--out", str(tmp_path / "x"),
                             "--source", str(tmp_path)], capture_output=True, text=True)

@@ -13,6 +13,9 @@ import torch
 from rl_course import pretrained, tabular
 from rl_course.evaluation import evaluate
 
+# minutes of games: `.ci/run` plays them in its second pass, on other math kernels; `pytest -m shipped` alone
+pytestmark = pytest.mark.shipped
+
 # entry: (episodes, the lowest mean that still solves the task), each well below the record's mean
 DEEP_ENTRIES = {
     "cartpole-dqn": (20, 475.0),  # the task's own bar; recorded: 500 on all 20

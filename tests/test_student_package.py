@@ -1,5 +1,6 @@
 """The library's student edition: no solution in it, checks that answer from recorded values, and
-later lessons that run the student's own earlier solutions."""
+later lessons that run the student's own earlier solutions (whole notebooks run on it, in order, in
+tests/test_student_install.py)."""
 
 import json
 import os
@@ -11,7 +12,6 @@ import nbformat
 import pytest
 
 from rl_course.instructor import lesson_index, release, student_package
-from rl_course.instructor.grade.kernel import IOPUB_SECONDS
 from tests.conftest import NOTEBOOKS, WORKBOOK, read
 from tests.test_workbook import restore
 
@@ -39,7 +39,17 @@ def run_in_student_edition(package, workbook, code: str) -> subprocess.Completed
 
 def test_the_instructors_tools_are_left_out(package):
     assert not (package / "instructor").exists()  # the grader, release, benchmarks, training, the answer key
-    assert (package / "checks" / "recorded_key.pkl").exists() and (package / "lessons.py").exists()
+    assert (package / "checks" / "recorded_key.pkl").exists() and (package / "lessons" / "__init__.py").exists()
+
+
+def test_each_lesson_module_of_the_student_edition_is_its_stand_ins(package):
+    lessons = lesson_index.lesson_names(NOTEBOOKS)
+    for path in NOTEBOOKS:
+        module = package / "lessons" / lesson_index.lesson_file(path.stem).name
+        code = [line for line in module.read_text(encoding="utf-8").split('"""', 2)[2].splitlines() if line.strip()]
+        assert code[0] == "from rl_course.lessons import lesson"
+        assert sorted(code[1:]) == sorted(f'{name} = lesson("{path.stem}", "{name}")'
+                                          for name, stem in lessons.items() if stem == path.stem)
 
 
 def solution_regions(notebook):
@@ -92,7 +102,8 @@ def test_later_lessons_run_the_students_own_earlier_solutions(package, solved_wo
     code = """
         import gymnasium as gym
         import torch
-        from rl_course import dqn, tabular
+        from rl_course import dqn
+        from rl_course.lessons import qlearning
         h = {"hidden": [16], "lr": 1e-3, "batch_size": 8, "buffer_size": 500, "gamma": 0.99,
              "target_update_every": 50, "epsilon_start": 1.0, "epsilon_end": 0.1, "decay_fraction": 0.5,
              "double": True, "max_grad_norm": 10.0}
@@ -115,31 +126,6 @@ def test_later_lessons_run_the_students_own_earlier_solutions(package, solved_wo
     assert "which is not in" in elsewhere.stderr and "open the notebooks from the workbook folder" in elsewhere.stderr
 
 
-# each runs up to the last training that needs an earlier notebook's solutions: the cells after it
-# train the same code again, or read the shipped runs with the library alone
-@pytest.mark.parametrize("stem, last_cell", [("03_dqn_pong", "agent.load_checkpoint(CHECKPOINT)"),
-                                             ("06_td3_bipedal", '"DDPG": dict(algorithm="ddpg")')])
-def test_a_solved_notebook_that_builds_on_earlier_ones_runs_on_the_student_edition(stem, last_cell, package,
-                                                                                     solved_workbook, monkeypatch):
-    """Notebook 03 trains the library's DQN on the student's notebook-02 functions, 06 walks with their
-    notebook-05 TD3Agent and trains their notebook-04 DDPG; both run their checks on recorded answers
-    (the others: the test above)."""
-    from nbclient import NotebookClient
-
-    monkeypatch.setenv("PYTHONPATH", str(package.parent))  # the kernel imports the student edition
-    monkeypatch.setenv("RL_COURSE_BUDGET", "quick")
-    monkeypatch.setenv("RL_COURSE_RUNS", str(solved_workbook / "runs"))
-    notebook = read(solved_workbook / f"{stem}.ipynb")
-    notebook.cells = notebook.cells[:next(index for index, cell in enumerate(notebook.cells)
-                                          if last_cell in cell.source) + 1]
-    notebook.cells.insert(0, nbformat.v4.new_code_cell("import rl_course\nprint(rl_course.__file__)"))
-    NotebookClient(notebook, timeout=600, kernel_name="python3", iopub_timeout=IOPUB_SECONDS,
-                   resources={"metadata": {"path": str(solved_workbook)}}).execute()
-    printed = "".join(output.get("text", "") for cell in notebook.cells if cell.cell_type == "code"
-                      for output in cell.outputs)
-    assert printed.startswith(str(package)) and printed.count("✔") >= 3
-
-
 def test_the_wheel_students_install_carries_the_recorded_answers_and_no_instructor_tool(package, tmp_path):
     import zipfile
 
@@ -148,5 +134,5 @@ def test_the_wheel_students_install_carries_the_recorded_answers_and_no_instruct
     assert built.returncode == 0, built.stderr
     (wheel,) = tmp_path.glob("rl_course-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
-    assert "rl_course/checks/recorded_key.pkl" in names and "rl_course/lessons.py" in names
+    assert "rl_course/checks/recorded_key.pkl" in names and "rl_course/lessons/__init__.py" in names
     assert not [name for name in names if name.startswith("rl_course/instructor/")]

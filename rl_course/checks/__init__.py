@@ -60,6 +60,7 @@ def __dir__() -> list[str]:
 
 
 def load_all() -> None:
-    """Import every check now (the grader watches them all for changes)."""
+    """Import every check now (the grader watches them all for changes); a name already bound stays as it is."""
     for name in __all__:
-        __getattr__(name)
+        if name not in globals():
+            __getattr__(name)

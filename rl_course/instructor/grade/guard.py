@@ -10,8 +10,8 @@ before any student code. From then on:
   key raises ``PermissionError``;
 - starting programs raises ``PermissionError`` (except the ffmpeg that
   ``rl_course.video`` runs to encode a video);
-- a reference solution of this notebook's TODOs (``rl_course.tabular.epsilon_greedy``,
-  ``rl_course.envs.FallPenalty``, ...) called from the student's own code, handed to a
+- a reference solution of this notebook's TODOs (``rl_course.lessons.qlearning.epsilon_greedy``,
+  ``rl_course.lessons.td3_bipedal.FallPenalty``, ...) called from the student's own code, handed to a
   check in place of it, imported as the answer of a TODO or subclassed by it, raises
   ``ReferenceSolutionError`` (a class's methods carry the tripwire, and ``verify_checks``
   looks at what the notebook's TODO names hold);
