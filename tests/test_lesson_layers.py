@@ -60,7 +60,5 @@ def test_importing_rl_course_loads_no_checks_no_box2d_and_no_optimiser_hook():
 
 @pytest.mark.parametrize("k", range(len(STEMS)), ids=STEMS)
 def test_a_lesson_module_and_what_its_notebook_imports_and_checks_load_no_later_lessons(k):
-    lesson = loaded_after(f"import {lesson_index.lesson_module(STEMS[k])}")
-    assert later_lessons(lesson["modules"], k) == [], f"{lesson_index.lesson_module(STEMS[k])} loads them"
-    notebook = loaded_after(notebook_imports_and_checks(NOTEBOOKS[k]))
-    assert later_lessons(notebook["modules"], k) == [], f"{STEMS[k]} loads a later notebook's lessons"
+    loaded = loaded_after(f"import {lesson_index.lesson_module(STEMS[k])}\n{notebook_imports_and_checks(NOTEBOOKS[k])}")
+    assert later_lessons(loaded["modules"], k) == [], f"{STEMS[k]}'s lessons or imports load a later notebook's"

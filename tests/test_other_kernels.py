@@ -16,6 +16,8 @@ import torch
 
 from tests.conftest import ROOT
 
+pytestmark = pytest.mark.shipped  # games of the shipped agents: .ci/run plays them in its second pass
+
 SETTINGS = dict(line.split("=", 1) for line in (ROOT / ".ci" / "other-kernels.env").read_text().splitlines()
                 if line.strip() and not line.startswith("#"))
 
