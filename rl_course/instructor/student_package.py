@@ -103,6 +103,11 @@ def build_wheel(package_source: Path, out: Path) -> Path:
     return out / f"rl_course-{version}-py3-none-any.whl"
 
 
+def project_name(requirement: str) -> str:
+    """The package a requirement names, as pip compares them: ``"gymnasium[atari]==1.2.2"`` -> ``"gymnasium"``."""
+    return re.split(r"[\[=<>!~ ]", requirement)[0].lower()
+
+
 def pinned_dependencies(pyproject: str) -> str:
     """The student edition's ``dependencies``: the course's pins (environment.txt, down to its testing
     section), and the library's own requirements that no pin names, so that one ``pip install`` of the
@@ -113,9 +118,9 @@ def pinned_dependencies(pyproject: str) -> str:
             break
         if line.strip() and not line.startswith(("#", "-")):
             pins.append(line.split("#")[0].strip())
-    pinned = {re.split(r"[\[=<>!~ ]", pin)[0].lower() for pin in pins}
+    pinned = {project_name(pin) for pin in pins}
     own = tomllib.loads(pyproject)["project"]["dependencies"]
-    names = pins + [requirement for requirement in own if re.split(r"[\[=<>!~ ]", requirement)[0].lower() not in pinned]
+    names = pins + [requirement for requirement in own if project_name(requirement) not in pinned]
     return ("# The packages the workbook needs, pinned as the course's environment.txt pins them\n"
             f"dependencies = {json.dumps(names)}\n")
 
