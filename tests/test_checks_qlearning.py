@@ -452,7 +452,9 @@ def test_train_sarsa_that_draws_its_actions_elsewhere_is_told_the_order():
                                        gamma)
                 state, action, done = next_state, next_action, terminated or truncated
         return q_table, np.zeros(n_episodes)
-    caught(check.train_sarsa, late, "choose the first action right after the reset")
+    caught(check.train_sarsa, late, "your actions match the reference's up to episode 0, step ",
+           "the same seed gives the same actions only if the draws come in the same order",
+           "for the first action right after the reset")
 
 
 def test_value_iteration_solves_frozenlake_4x4_exactly():

@@ -420,10 +420,9 @@ def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
     off_policy = ("sarsa_update: the updated Q(s, a) on 12 test transitions: uses max over a' of Q(s', a'), which is "
                   "Q-learning's target; SARSA uses Q(s', next_action)")
     # its own sarsa_update bootstraps from the max (the mistake above), so its SARSA learns as Q-learning does
-    another_action = [("train_sarsa: the Q-table after 200 episodes on the corridor (epsilon 0.3, seed "
-                       f"{seed}; choose the first action right after the reset, each next action right after "
-                       "env.step, both with epsilon_greedy(q_table[s], epsilon, rng)): learns off-policy: SARSA "
-                       "updates with sarsa_update and the next action, not q_learning_update") for seed in (0, 1)]
+    another_action = [(f"train_sarsa: the Q-table after 200 episodes on the corridor (epsilon 0.3, seed {seed}): "
+                       "learns off-policy: SARSA updates with sarsa_update and the next action, not q_learning_update")
+                      for seed in (0, 1)]
     mistakes = [None, hidden_only, terminal, terminal, unclamped, unclamped, stuck, stuck, off_policy, off_policy,
                 *another_action]
     expected = []

@@ -275,9 +275,11 @@ class EpisodeRules(gym.Wrapper):
     def __init__(self, env: gym.Env):
         super().__init__(env)
         self.reset_seeds, self.ended = [], True
+        self.actions: list[list[int]] = []  # per episode, the actions taken: what the draws decided
 
     def reset(self, *, seed=None, options=None):
         self.reset_seeds.append(seed)
+        self.actions.append([])
         self.ended = False
         return self.env.reset(seed=seed, options=options)
 
@@ -285,6 +287,7 @@ class EpisodeRules(gym.Wrapper):
         if self.ended:
             raise AssertionError("env.step() after the episode ended (or before the first reset): an episode ends "
                                  "when terminated or truncated, done = terminated or truncated")
+        self.actions[-1].append(int(action))
         observation, reward, terminated, truncated, info = self.env.step(action)
         self.ended = terminated or truncated
         return observation, reward, terminated, truncated, info
@@ -363,6 +366,25 @@ def sarsa_inputs() -> list[tuple[str, gym.Env, int, float, float]]:
              gym.wrappers.TimeLimit(EndlessReward(), max_episode_steps=5), 50, 0.5, 0.5)]
 
 
+def where_the_draws_part(actions: list[list[int]], reference: list[list[int]]) -> str:
+    """What to look at when a training loop's Q-table is none the check knows: the first action where the
+    student's run and the reference's part (the random draws then differ), or, if none, the update."""
+    for episode, (taken, expected) in enumerate(zip(actions, reference)):
+        for step, (mine, theirs) in enumerate(zip(taken, expected)):
+            if mine != theirs:
+                return (f"your actions match the reference's up to episode {episode}, step {step}, where you took "
+                        f"action {mine} and the reference {theirs}. With one rng = np.random.default_rng(seed), the "
+                        "same seed gives the same actions only if the draws come in the same order: one "
+                        "epsilon_greedy(q_table[state], epsilon, rng) for the first action right after the reset, "
+                        "one for each next action right after env.step, in the next state, before the update, and "
+                        "no other draw from rng")
+        if len(taken) != len(expected):
+            return (f"your episode {episode} took {len(taken)} steps, the reference's {len(expected)}: an episode "
+                    "ends when terminated or truncated")
+    return ("your actions are the reference's, step for step, but your Q-table is not: look at the update (the "
+            "SARSA target r + gamma * Q(s', a') with the next action taken, no bootstrap after termination)")
+
+
 def train_sarsa(student, seed: int = 0) -> None:
     """Check ``train_sarsa(env, n_episodes, alpha, gamma, epsilon_at, seed) -> (q_table, returns)``."""
     name = "train_sarsa"
@@ -386,10 +408,10 @@ def train_sarsa(student, seed: int = 0) -> None:
         if sorted(set(called)) != list(range(n_episodes)):
             raise AssertionError(f"{name}: call epsilon_at(episode) for every episode 0..n_episodes-1 and use it")
         _check_reset_seeds(name, env, seed, n_episodes)
-        expect(q_table, expected["q_table"], atol=1e-9, mistakes=expected["mistakes"],
-               what=f"{name}: the Q-table after {n_episodes} episodes {where} (epsilon 0.3, seed {seed}; choose "
-                    "the first action right after the reset, each next action right after env.step, both with "
-                    "epsilon_greedy(q_table[s], epsilon, rng))")
+        what = f"{name}: the Q-table after {n_episodes} episodes {where} (epsilon 0.3, seed {seed})"
+        if not any(close(q_table, table, 1e-9) for table in (expected["q_table"], *expected["mistakes"].values())):
+            raise AssertionError(f"{what}: {where_the_draws_part(env.actions, expected['actions'])}")
+        expect(q_table, expected["q_table"], atol=1e-9, mistakes=expected["mistakes"], what=what)
         expect(returns, expected["returns"], atol=1e-9,
                what=f"{name}: the returns of the {n_episodes} episodes {where}")
     passed(name, "on-policy: the next action chosen before the update is the one taken; bootstraps through time limits")

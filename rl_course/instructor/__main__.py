@@ -7,7 +7,8 @@ import importlib
 
 TOOLS = {"release": ("rl_course.instructor.release", "write the student edition (notebooks and library)"),
          "grade": ("rl_course.instructor.grade.__main__", "grade a class's notebooks"),
-         "bench": ("rl_course.instructor.bench.__main__", "run a benchmark that prints figures")}
+         "bench": ("rl_course.instructor.bench.__main__", "run a benchmark that prints figures"),
+         "strip": ("rl_course.instructor.strip", "film the shipped agents for the README")}
 
 
 def main(argv: list[str] | None = None) -> None:

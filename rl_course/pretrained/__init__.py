@@ -223,6 +223,15 @@ def provenance(name: str) -> str:
     return "\n".join(lines)
 
 
+def origin(name: str) -> str:
+    """Where entry ``name``'s run came from, in one line: a notebook's closing cell (the rest is
+    :func:`provenance`, ``python -m rl_course.pretrained show NAME``)."""
+    entry = entry_of(name)
+    took = (f", trained in {duration(entry['wall_time_s'])} on {entry.get('hardware', '-')}"
+            if entry.get("wall_time_s") else ", not trained yet")
+    return f"the shipped {name}: {entry['budget']}{took}"
+
+
 def duration(seconds: float) -> str:
     """``seconds`` as a person reads a run's length: "45 s", "12 min", "3.5 h"."""
     if seconds < 100:

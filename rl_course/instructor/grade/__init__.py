@@ -11,6 +11,9 @@ graded (not JSON, cells deleted, ...) gets its reason instead; it never stops
 the grading of the others. ``jobs`` submissions run at once, each in its own
 kernel (one per core by default).
 
+A notebook with an agent test (05, 06) has one more graded part: the weights file handed in beside
+it, played on the test's games (``agent_games``).
+
 What a submission may not do while it runs (write outside its working folder,
 read the answer key, call the library's reference solution in place of its
 own code) is refused by ``rl_course.instructor.grade.guard``: a tripwire, not a sandbox.
@@ -25,6 +28,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rl_course.instructor.grade.agent_games import play_submitted
 from rl_course.instructor.grade.answer_key import AnswerKey, instructor_notebooks, read_answer_key
 from rl_course.instructor.grade.execute import prepare_user_caches, run_steps
 from rl_course.instructor.grade.submission import (
@@ -50,7 +54,7 @@ class Grade:
     student: str
     notebook: str
     check: str
-    part: str  # "visible" or "hidden"
+    part: str  # "visible" or "hidden"; "played" for the agent test
     passed: bool
     points: float
     max_points: float
@@ -86,11 +90,25 @@ class GradedNotebook:
         return sum(grade.max_points for grade in self.grades)
 
 
+AGENT_TEST = "agent_test"  # the check name of the agent test's row
+
+
 def not_graded(student: str, key: AnswerKey, reason: str) -> GradedNotebook:
-    """Every check of ``key`` failed for ``reason``."""
+    """Every check of ``key``, and its agent test, failed for ``reason``."""
     grades = [Grade(student, key.name, check.name, check.part, False, 0.0, check.points, f"not graded: {reason}")
               for check in key.checks]
+    if key.agent_test:
+        grades.append(Grade(student, key.name, AGENT_TEST, "played", False, 0.0, key.agent_test.points,
+                            f"not graded: {reason}"))
     return GradedNotebook(student, key.name, grades, [reason])
+
+
+def agent_test_grade(submission: Submission, key: AnswerKey, time_limit: float) -> Grade:
+    """The agent test's row: the weights file beside the submitted notebook, played."""
+    test = key.agent_test
+    points, message = play_submitted(test, submission.path.parent, time_limit)
+    return Grade(submission.student, key.name, AGENT_TEST, "played", points == test.points, points, test.points,
+                 message)
 
 
 def written_answers(raw: dict, key: AnswerKey) -> list[Answer]:
@@ -134,6 +152,8 @@ def run_checks(submission: Submission, key: AnswerKey, raw: dict, denied_reads: 
         passed, message = outcome.verdicts.get(check, (False, "not run"))
         grades.append(Grade(submission.student, key.name, check.name, check.part, passed,
                             check.points if passed else 0.0, check.points, message))
+    if key.agent_test:
+        grades.append(agent_test_grade(submission, key, time_limit))
     return GradedNotebook(submission.student, key.name, grades, outcome.notes)
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import nbformat
 
+from rl_course.agent_test import AGENT_TESTS, AgentTest
 from rl_course.instructor import lesson_index, release
 
 
@@ -55,6 +56,7 @@ class AnswerKey:
     checks: list[Check]  # in notebook order, visible part before hidden part
     solution_names: list[str]  # the functions and classes the TODO cells define ("epsilon_greedy", ...)
     questions: list[Question] = field(default_factory=list)  # in notebook order
+    agent_test: AgentTest | None = None  # the weights file to play, for notebooks 05 and 06
 
 
 def is_check_cell(cell) -> bool:
@@ -93,7 +95,8 @@ def read_answer_key(path: Path) -> AnswerKey:
     questions = [Question(cell.metadata["nbgrader"].get("grade_id", cell.id), cell.id,
                           float(cell.metadata["nbgrader"].get("points", 0)))
                  for cell in notebook.cells if is_answer_cell(cell)]
-    return AnswerKey(path.name, path, code_cells, checks, lesson_index.todo_definitions(notebook), questions)
+    return AnswerKey(path.name, path, code_cells, checks, lesson_index.todo_definitions(notebook), questions,
+                     AGENT_TESTS.get(path.stem))
 
 
 def instructor_notebooks(folder: Path) -> dict[str, Path]:

@@ -78,7 +78,8 @@ def feedback_text(notebook: GradedNotebook) -> str:
         lines += ["", "## Checks", ""]
         for grade in notebook.grades:
             verdict = "passed" if grade.passed else "failed"
-            line = (f"- `{grade.check}`, {grade.part} part: {verdict}, "
+            part = f"{grade.part} part" if grade.part in ("visible", "hidden") else grade.part
+            line = (f"- `{grade.check}`, {part}: {verdict}, "
                     f"{_number(grade.points)}/{_number(grade.max_points)}")
             lines.append(line + (f". {grade.message}" if grade.message else ""))
     if notebook.notes:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl_course.checks.qlearning import sarsa_inputs, schedule_settings, update_inputs
+from rl_course.checks.qlearning import EpisodeRules, sarsa_inputs, schedule_settings, update_inputs
 from rl_course.lessons import qlearning
 
 
@@ -152,13 +152,14 @@ def _sarsa_loop(env, n_episodes, alpha, gamma, seed, *, takes_next_action=True, 
 
 
 def train_sarsa(seed: int) -> list[dict]:
-    """Per environment of the check: the reference's Q-table and returns, and each mistake's Q-table."""
+    """Per environment of the check: the reference's Q-table, returns and actions, and each mistake's Q-table."""
     answers = []
     for _, env, n_episodes, alpha, gamma in sarsa_inputs():
-        q_table, returns = qlearning.train_sarsa(env, n_episodes, alpha, gamma, lambda episode: 0.3, seed)
+        recorded = EpisodeRules(env)  # the reference's actions, to tell a student where the draws part
+        q_table, returns = qlearning.train_sarsa(recorded, n_episodes, alpha, gamma, lambda episode: 0.3, seed)
         # B023: loop is called within this iteration only, with this iteration's inputs
         loop = lambda **mistake: _sarsa_loop(env, n_episodes, alpha, gamma, seed, **mistake)  # noqa: B023
-        answers.append({"q_table": q_table, "returns": returns, "mistakes": {
+        answers.append({"q_table": q_table, "returns": returns, "actions": recorded.actions, "mistakes": {
             "takes another action than the one it bootstrapped from: the next step must take next_action":
                 loop(takes_next_action=False),
             "learns off-policy: SARSA updates with sarsa_update and the next action, not q_learning_update":
