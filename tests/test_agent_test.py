@@ -17,7 +17,7 @@ from rl_course.evaluation import Evaluation
 from rl_course.instructor import release
 from rl_course.instructor.grade import __main__ as grade_command
 from rl_course.instructor.grade.agent_games import play_submitted
-from tests.test_grade import graded_cell, write
+from tests.test_grade import write
 
 BIPEDAL = agent_test.agent_test("06_td3_bipedal")
 CARRACING = agent_test.agent_test("05_td3_carracing")
@@ -92,10 +92,11 @@ def test_a_notebook_saves_the_actor_that_the_test_then_drives(tmp_path):
 
 # ------------------------------------------------------------- the grader, on a class of notebook 06
 def lesson_06():
-    """An instructor notebook named as notebook 06, with one trivial check: the class's grades then differ only
-    by the weights each student hands in."""
-    return new_notebook(cells=[new_markdown_cell("# 06, in short"),
-                               graded_cell("assert 1 + 1 == 2", "arithmetic", 1)])
+    """An instructor notebook named as notebook 06, with one question and no check: no kernel runs, and the class's
+    grades differ only by the weights each student hands in."""
+    return new_notebook(cells=[new_markdown_cell("# 06, in short"), new_markdown_cell(
+        "<!-- BEGIN ANSWER -->\nWalk.\n<!-- END ANSWER -->", metadata={"nbgrader": {
+            "grade": True, "solution": True, "locked": False, "points": 1, "grade_id": "question_1"}})])
 
 
 @pytest.fixture(scope="module")
@@ -123,7 +124,7 @@ def test_the_shipped_walker_earns_full_marks_and_a_missing_file_none_with_its_re
     assert rows["missing", "agent_test"][3:8] == [
         "played", "no", "0", "5", "no td3_bipedal_actor.pt beside the notebook: its last section saves your agent's "
         "actor there; hand it in with the notebook"]
-    assert rows["shipped", "total"][5:7] == ["6", "6"] and rows["missing", "total"][5:7] == ["1", "6"]
+    assert rows["shipped", "total"][5:7] == ["5", "5"] and rows["missing", "total"][5:7] == ["0", "5"]
 
 
 def test_an_untrained_walker_earns_no_points_and_a_garbled_file_none_with_its_reason(tmp_path):
@@ -139,7 +140,7 @@ def test_an_untrained_walker_earns_no_points_and_a_garbled_file_none_with_its_re
 
 def test_the_feedback_file_shows_the_games_played(walker_class):
     text = (walker_class["root"] / "feedback" / "shipped" / "06_td3_bipedal.md").read_text(encoding="utf-8")
-    assert "**Checks: 6 of 6 points.**" in text
+    assert "**Checks: 5 of 5 points.**" in text
     assert "- `agent_test`, played: passed, 5/5. mean 325." in text
 
 

@@ -10,6 +10,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import nbformat
 import pytest
 
 from rl_course import pretrained
@@ -124,3 +125,15 @@ def test_the_teaching_page_gives_each_notebook_its_points():
         assert each == ", ".join(f"{name} {value:g}" for name, value in points.items()), path.name
         assert agent == (f"{key.agent_test.points:g}" if key.agent_test else "–"), path.name
         assert (float(by_hand), int(questions)) == (sum(q.points for q in key.questions), len(key.questions))
+
+
+def test_the_lab_times_are_the_notebooks_own_time_boxes():
+    row = r"^\| \[(\d\d) [^|]*\]\([^)]*\) \|[^|]*\|[^|]*\| "  # | [NN name](link) | idea | environment |
+    for page, minutes_cell in ((README, r"(\d+) min \|$"), (ROOT / "docs" / "syllabus.md", r"about (\d+) min \|$")):
+        rows = dict(re.findall(row + minutes_cell, page.read_text(encoding="utf-8"), flags=re.M))
+        notebooks = sorted((ROOT / "notebooks").glob("0*.ipynb"))
+        assert sorted(rows) == [path.name[:2] for path in notebooks], page.name
+        for path in notebooks:
+            time_box = nbformat.read(path, as_version=4).cells[0].source
+            minutes = re.search(r"about (\d+) minutes of computing", time_box).group(1)
+            assert rows[path.name[:2]] == minutes, f"{page.name}: {path.name} says about {minutes} minutes"

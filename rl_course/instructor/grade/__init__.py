@@ -124,9 +124,12 @@ def written_answers(raw: dict, key: AnswerKey) -> list[Answer]:
 
 def grade_one(submission: Submission, key: AnswerKey, raw: dict, denied_reads: list[Path],
               time_limit: float) -> GradedNotebook:
-    """Run one matched submission, grade each of its checks, and collect its answers to the questions."""
+    """Run one matched submission, grade each of its checks and its agent test, and collect its answers to the
+    questions."""
     graded = (run_checks(submission, key, raw, denied_reads, time_limit) if key.checks
               else GradedNotebook(submission.student, key.name))
+    if key.agent_test and not any(grade.check == AGENT_TEST for grade in graded.grades):  # not_graded has its row
+        graded.grades.append(agent_test_grade(submission, key, time_limit))
     graded.answers = written_answers(raw, key)
     return graded
 
@@ -152,8 +155,6 @@ def run_checks(submission: Submission, key: AnswerKey, raw: dict, denied_reads: 
         passed, message = outcome.verdicts.get(check, (False, "not run"))
         grades.append(Grade(submission.student, key.name, check.name, check.part, passed,
                             check.points if passed else 0.0, check.points, message))
-    if key.agent_test:
-        grades.append(agent_test_grade(submission, key, time_limit))
     return GradedNotebook(submission.student, key.name, grades, outcome.notes)
 
 
@@ -211,7 +212,7 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
             graded.append(not_graded(student, key, f"{len(candidates)} submissions answer {name} ({files}); keep one"))
         elif unreadable:
             graded.append(not_graded(student, key, unreadable))
-        elif not key.checks and not key.questions:
+        elif not key.checks and not key.questions and not key.agent_test:
             reason = f"{name} has no graded cells (cells with nbgrader metadata 'grade': true) to grade"
             graded.append(GradedNotebook(student, name, [], [reason]))
         else:
