@@ -19,7 +19,7 @@ import torch
 
 from rl_course import pretrained
 from rl_course.evaluation import Evaluation, evaluate
-from rl_course.files import DamagedFileError, read_torch_file
+from rl_course.files import DamagedFileError
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,7 @@ def policy(test: AgentTest, weights: str | Path):
     """``observation -> action``: the actor saved at ``weights``, without noise, as the test drives it."""
     entry = pretrained.entry_of(test.entry)
     again = f"save it again with the notebook's last section, which writes {test.weights_file}"
-    try:
-        read_torch_file(weights, "cpu", "weights file", again)
+    try:  # policy_network reads the file once; its errors get the student's remedy instead of the instructor's
         network = pretrained.policy_network(test.entry, entry, Path(weights))
     except FileNotFoundError:
         raise AgentTestError(f"{weights}: no such weights file; the notebook's last section writes "
