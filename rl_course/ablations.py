@@ -1,4 +1,4 @@
-"""A TD3 entry's ablations: each variant is the entry's own run with one switch changed.
+"""A TD3 entry's ablations and pilots: each variant is the entry's own run with a few switches changed.
 
 The entry's ``"ablations"`` block lists the studies, each a few variants and
 their switches (``{"twin Q": {"TD3": {}, "single Q": {"twin_q": false}}}``),
@@ -13,6 +13,13 @@ curves; ``python -m rl_course.pretrained ablate NAME`` trains them
 (``rl_course.instructor.ablations``), ``seeds`` of each (the block's
 ``seeds``). Next to its curves each run keeps :func:`diagnose`'s measurements, the quantity each trick
 acts on, taken at the run's end.
+
+The entry's ``"pilots"`` block has the same shape and compares candidate recipes instead of tricks:
+short runs of the entry's recipe with a change or two (``n_step``, ``shift``, ``batch_size``, the
+exploration schedule), chosen between before a long run is spent on one. Its runs keep the entry's
+exploration schedule (``"constant_noise": false``) and end with a test on ``test_episodes`` tracks from
+``test_seed``, on the task's own reward, its mean kept as ``test_return``:
+``python -m rl_course.pretrained ablate NAME --block pilots``.
 """
 
 from __future__ import annotations
@@ -28,7 +35,9 @@ from rl_course.frame_buffers import FrameReplayBuffer
 from rl_course.lessons.ddpg import deterministic_policy
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
-HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty")
+HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty", "n_step", "shift", "batch_size",
+                           "noise_sigma_end", "noise_decay_from", "noise_decay_until")
+BLOCKS = ("ablations", "pilots")
 SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
 # what each run keeps: its evaluations, its training episodes (the lab's TensorBoard curve: the training
 # reward, with exploration noise) and critic 1's loss, logged every 100 steps: an actor step for a policy delay
@@ -36,6 +45,7 @@ SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
 LOGGED = ("eval_return", "episode_return", "critic_loss1")
 # what diagnose measures at a run's end, each the quantity one trick acts on
 DIAGNOSTICS = ("estimated_value", "true_value", "roughness", "steering_spread", "useful_fraction")
+TESTED = "test_return"  # what a block with test_episodes keeps besides: the mean of its test
 SWEEP = np.linspace(-1.0, 1.0, 21)  # the steering values along which roughness looks at the critic
 PROBED_STATES = 256  # memory states roughness averages over
 
@@ -132,9 +142,10 @@ class Variant:
     measured: dict[str, np.ndarray]
 
 
-def load_ablations(name: str) -> dict[tuple[str, str], Variant]:
-    """The shipped runs: ``(study, variant) ->`` its :class:`Variant`."""
-    block = pretrained.entry_of(name)["ablations"]
+def load_ablations(name: str, block_name: str = "ablations") -> dict[tuple[str, str], Variant]:
+    """The shipped runs of entry ``name``'s block (``"ablations"`` or ``"pilots"``): ``(study, variant) ->``
+    its :class:`Variant`."""
+    block = pretrained.entry_of(name)[block_name]
     with np.load(pretrained.shipped_file(block["file"], block["command"])) as data:
         seeds, names = tuple(data["seeds"].tolist()), data["diagnostic_names"].tolist()
         runs = {run: Variant(seeds,

@@ -44,10 +44,6 @@ if TYPE_CHECKING:
 CHECKPOINT_FORMAT = 3
 
 
-
-
-
-
 def _to_saveable(value):
     """NumPy arrays -> tensors, recursively: ``torch.load(weights_only=True)`` accepts tensors, not arrays."""
     if isinstance(value, np.ndarray):
@@ -72,6 +68,8 @@ class Agent(ABC):
     """
 
     HYPERPARAMETERS: tuple[str, ...] = ("seed",)
+    gamma: float  # the discount of the agents that bootstrap
+    n_step: int = 1  # the rewards a sample of their memory sums
 
     def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, seed: int, device: str | torch.device | None = None,
                  metrics: MetricsLog | None = None):
@@ -115,6 +113,14 @@ class Agent(ABC):
     def random_generators(self) -> dict[str, np.random.Generator]:
         """Every generator a checkpoint must save; subclasses add theirs (e.g. exploration noise)."""
         return {"agent": self.rng, "action_space": self.env.action_space.np_random}
+
+    @property
+    def bootstrap_discount(self) -> float:
+        """gamma^n: what a target multiplies the bootstrapped value by, n steps on.
+
+        A memory of n-step transitions (``n_step``) has already summed the n rewards in between.
+        """
+        return self.gamma ** self.n_step
 
     def on_device(self, observation) -> torch.Tensor:
         """The environment's observation as a tensor on the agent's device, as ``decide_agent_actions`` gets it
@@ -480,14 +486,6 @@ class DQNBaseAgent(Agent):
         self.networks = {"q_net": self.q_net, "target_q_net": self.target_q_net}
         self.optimizers = {"q_net": self.optimizer}
 
-    @property
-    def bootstrap_discount(self) -> float:
-        """gamma^n: what the target multiplies the bootstrapped value by, n steps on.
-
-        A memory of n-step transitions (``n_step``) has already summed the n rewards in between.
-        """
-        return self.gamma ** self.n_step
-
     def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, **kwargs) -> MetricsLog:
         if self.tau is None and self.target_update_every % update_every:
             raise ValueError(f"target_update_every={self.target_update_every} is not a multiple of "
@@ -575,12 +573,12 @@ class TD3BaseAgent(DeterministicActorAgent):
     ``noise_schedule(step)``, if given, sets the exploration noise's sigma at each episode's start.
     """
 
-    HYPERPARAMETERS = ("seed", "gamma", "tau", "batch_size", "policy_delay", "target_noise", "noise_clip",
+    HYPERPARAMETERS = ("seed", "gamma", "n_step", "tau", "batch_size", "policy_delay", "target_noise", "noise_clip",
                        "saturation_penalty", "twin_q", "target_smoothing")
 
     def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, actor: nn.Module, critic1: nn.Module,
-                 critic2: nn.Module, noise: GaussianNoise, seed: int, *, gamma: float = 0.99, tau: float = 0.005,
-                 lr_actor: float = 3e-4,
+                 critic2: nn.Module, noise: GaussianNoise, seed: int, *, gamma: float = 0.99, n_step: int = 1,
+                 tau: float = 0.005, lr_actor: float = 3e-4,
                  lr_critic: float = 3e-4, batch_size: int = 256, policy_delay: int = 2, target_noise: float = 0.2,
                  noise_clip: float = 0.5, saturation_penalty: float = 0.0, twin_q: bool = True,
                  target_smoothing: bool = True, noise_schedule: Callable[[int], float] | None = None,
@@ -591,6 +589,7 @@ class TD3BaseAgent(DeterministicActorAgent):
             actor, critic1, critic2: as for :class:`DDPGBaseAgent`, two critics initialised apart.
             noise: the exploration noise; noise_schedule: step -> its sigma, set at each episode's start.
             gamma, tau, lr_actor, lr_critic, batch_size: as for :class:`DDPGBaseAgent`.
+            n_step: the rewards a sample of the memory sums (its target discounts by ``bootstrap_discount``).
             policy_delay: critic steps per actor step (and per soft update of the targets).
             target_noise, noise_clip: the target policy smoothing's Gaussian sigma and its clip.
             saturation_penalty: the weight of ``networks.tanh_saturation`` in the actor's loss (0: plain TD3).
@@ -600,7 +599,7 @@ class TD3BaseAgent(DeterministicActorAgent):
             raise ValueError("saturation_penalty is a weight on the actor's loss, at least 0; got "
                              f"{saturation_penalty}")
         super().__init__(env, replay_buffer, seed, device, metrics)
-        self.noise, self.gamma, self.tau, self.batch_size = noise, gamma, tau, batch_size
+        self.noise, self.gamma, self.n_step, self.tau, self.batch_size = noise, gamma, n_step, tau, batch_size
         self.policy_delay, self.target_noise, self.noise_clip = policy_delay, target_noise, noise_clip
         self.saturation_penalty, self.noise_schedule = saturation_penalty, noise_schedule
         self.twin_q, self.target_smoothing = twin_q, target_smoothing

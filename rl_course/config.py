@@ -99,7 +99,7 @@ class TD3Config(ActorCriticConfig):
     """TD3 (notebooks 05, 06). ``policy_delay``: critic steps per actor step.
 
     The exploration noise can decay: from the fraction ``noise_decay_from`` of the run it falls
-    linearly to ``noise_sigma_end`` at the last step (give both, or neither).
+    linearly to ``noise_sigma_end`` at the fraction ``noise_decay_until`` (give the first two, or neither).
     """
 
     target_noise: float
@@ -108,7 +108,15 @@ class TD3Config(ActorCriticConfig):
     saturation_penalty: float = 0.0  # weighs networks.tanh_saturation in the actor's loss
     noise_sigma_end: float | None = None
     noise_decay_from: float | None = None
+    noise_decay_until: float = 1.0
+    n_step: int = 1  # rewards summed per sampled transition (frame stacks only)
+    shift: int = 0  # random shift of the sampled frames, up to so many pixels each way (frame stacks only)
 
     def __post_init__(self) -> None:
         if (self.noise_sigma_end is None) != (self.noise_decay_from is None):
             raise ValueError("a decay of the exploration noise needs both noise_sigma_end and noise_decay_from")
+        if self.noise_decay_from is not None and not 0 <= self.noise_decay_from < self.noise_decay_until <= 1:
+            raise ValueError("the noise decays between two fractions of the run, 0 <= noise_decay_from < "
+                             f"noise_decay_until <= 1; got {self.noise_decay_from} and {self.noise_decay_until}")
+        if self.n_step < 1 or self.shift < 0:
+            raise ValueError(f"n_step is at least 1 and shift at least 0 pixels; got {self.n_step} and {self.shift}")

@@ -41,21 +41,31 @@ class FrameReplayBuffer(Resumable):
     steps ends the sum there (nothing to bootstrap from); a window that the
     time limit or the newest write cuts short is not sampled, so that every
     bootstrapped sample is exactly n steps long.
+
+    With ``shift`` > 0 each sampled stack is moved by a random whole number of pixels, up to ``shift``
+    each way, its edge pixels repeated to fill (:func:`random_shift`): the observations and the next
+    observations each their own shift. A critic then has to value the same scene wherever it sits in the
+    frame, which regularises it (the random-shift augmentation of DrQ, Kostrikov et al. 2020, and of
+    DrQ-v2, Yarats et al. 2021); the agent acts on unshifted frames.
     """
 
-    SETTINGS = ("capacity", "frame_shape", "stack_size", "action_shape", "n_step", "gamma")
+    SETTINGS = ("capacity", "frame_shape", "stack_size", "action_shape", "n_step", "gamma", "shift")
     STATE = ("frames", "episode_start", "has_transition", "actions", "rewards", "terminated", "truncated", "size",
              "frames_written", "current_episode_start")
 
     def __init__(self, capacity: int, frame_shape: tuple = (84, 84), stack_size: int = 4, action_shape: tuple = (),
-                 action_dtype=np.int64, device: str | torch.device | None = None, n_step: int = 1, gamma: float = 0.99):
+                 action_dtype=np.int64, device: str | torch.device | None = None, n_step: int = 1, gamma: float = 0.99,
+                 shift: int = 0):
         if capacity <= stack_size:
             raise ValueError(f"capacity must exceed the stack size {stack_size}, got {capacity}")
         if n_step < 1 or n_step >= capacity:
             raise ValueError(f"n_step is the number of rewards summed per sample: from 1 to capacity - 1, got {n_step}")
         self.capacity, self.stack_size, self.device = (int(capacity), int(stack_size),
                                                        torch.device(device or default_device()))
-        self.n_step, self.gamma = int(n_step), float(gamma)
+        if not 0 <= shift < min(frame_shape):
+            raise ValueError(f"shift is the most pixels a sampled frame moves: from 0 to under the frame's size, "
+                             f"got {shift}")
+        self.n_step, self.gamma, self.shift = int(n_step), float(gamma), int(shift)
         self.frame_shape, self.action_shape = tuple(frame_shape), tuple(action_shape)
         ensure_memory_for(capacity * int(np.prod(self.frame_shape)), f"a FrameReplayBuffer of {capacity:,} frames")
         self.frames = np.zeros((capacity, *self.frame_shape), dtype=np.uint8)
@@ -139,11 +149,15 @@ class FrameReplayBuffer(Resumable):
         tensor = lambda array: torch.from_numpy(array).to(self.device)
         if self.n_step == 1:  # both stacks from one window of k + 1 frames
             stacks = self._frames(stack_window(first, episode_start, self.stack_size))
-            return Batch(stacks[:, :-1], tensor(self.actions[slots]), tensor(self.rewards[slots]),
-                         stacks[:, 1:], tensor(self.terminated[slots]), tensor(self.truncated[slots]))
-        last, rewards, terminated, truncated = self._n_step_returns(first)
-        observations = self._frames(stack_window(first, episode_start, self.stack_size))[:, :-1]
-        next_observations = self._frames(stack_window(last, episode_start, self.stack_size))[:, 1:]
+            observations, next_observations = stacks[:, :-1], stacks[:, 1:]
+            rewards, terminated, truncated = self.rewards[slots], self.terminated[slots], self.truncated[slots]
+        else:
+            last, rewards, terminated, truncated = self._n_step_returns(first)
+            observations = self._frames(stack_window(first, episode_start, self.stack_size))[:, :-1]
+            next_observations = self._frames(stack_window(last, episode_start, self.stack_size))[:, 1:]
+        if self.shift:
+            observations = random_shift(observations, self.shift, rng)
+            next_observations = random_shift(next_observations, self.shift, rng)
         return Batch(observations, tensor(self.actions[slots]), tensor(rewards),
                      next_observations, tensor(terminated), tensor(truncated))
 
@@ -196,3 +210,18 @@ class FrameReplayBuffer(Resumable):
         last = first + steps - 1
         last_slots = last % self.capacity
         return last, rewards, self.terminated[last_slots], self.truncated[last_slots]
+
+
+def random_shift(stacks: torch.Tensor, shift: int, rng: np.random.Generator) -> torch.Tensor:
+    """Each stack moved by its own random whole-pixel offset, up to ``shift`` each way, edges repeated.
+
+    ``(batch, k, height, width)`` -> the same shape and dtype: every frame of a row moves together, so the
+    motion the stack shows is kept. Padding by repeating the edge and cropping back, done as one gather of
+    clamped indices.
+    """
+    batch, k, height, width = stacks.shape
+    offsets = torch.from_numpy(rng.integers(-shift, shift + 1, size=(batch, 2))).to(stacks.device)
+    rows = (torch.arange(height, device=stacks.device) + offsets[:, :1]).clamp(0, height - 1)  # (batch, height)
+    columns = (torch.arange(width, device=stacks.device) + offsets[:, 1:]).clamp(0, width - 1)  # (batch, width)
+    pixels = (rows[:, :, None] * width + columns[:, None, :]).view(batch, 1, height * width)
+    return stacks.reshape(batch, k, height * width).gather(2, pixels.expand(batch, k, -1)).view(stacks.shape)

@@ -32,13 +32,14 @@ from rl_course.noise import GaussianNoise
 def exploration_schedule(hyperparameters: dict | TD3Config, total_steps: int):
     """``step -> sigma`` of a decaying exploration noise over a run of ``total_steps``, or None (a constant sigma).
 
-    The decay starts at the fraction ``noise_decay_from`` of the run, so that training ends on data the
-    nearly greedy policy gathered: the policy the evaluations drive.
+    The decay runs from the fraction ``noise_decay_from`` of the run to ``noise_decay_until``: late in a
+    run, so that training ends on data the nearly greedy policy gathered (the policy the evaluations
+    drive), or early, wide exploration first and a steadier policy afterwards.
     """
     h = TD3Config.from_hyperparameters(hyperparameters)
     if h.noise_sigma_end is None:
         return None
-    return lambda step: schedules.linear(step, h.noise_decay_from * total_steps, total_steps,
+    return lambda step: schedules.linear(step, h.noise_decay_from * total_steps, h.noise_decay_until * total_steps,
                                          h.noise_sigma, h.noise_sigma_end)
 
 
@@ -47,7 +48,8 @@ def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, se
     """A ``TD3Agent`` for a run of ``total_steps``, configured by a registry entry's hyperparameters.
 
     Vector observations get MLP networks of ``hidden`` sizes; frame stacks
-    ``(k, 64, 64)`` get the pixel networks (the actor on critic 1's encoder) and the frame replay buffer.
+    ``(k, 64, 64)`` get the pixel networks (the actor on critic 1's encoder) and the frame replay buffer,
+    which samples ``n_step`` transitions and shifts the sampled frames at random by up to ``shift`` pixels.
     The names are :class:`rl_course.config.TD3Config`'s; a decayed exploration noise follows its
     schedule over ``total_steps``. ``switches`` turn tricks off (``{"twin_q": False}``), as the ablations do.
     """
@@ -60,14 +62,18 @@ def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, se
         critics = [PixelCritic(action_dim, stack_size, h.hidden) for _ in range(2)]
         actor = PixelActor(action_space.low, action_space.high, stack_size, h.hidden, critics[0].encoder)
         buffer = FrameReplayBuffer(h.buffer_size, observation_shape[1:], stack_size, action_space.shape,
-                                   action_dtype=np.float32, device=device)
+                                   action_dtype=np.float32, device=device, n_step=h.n_step, gamma=h.gamma,
+                                   shift=h.shift)
     else:
+        if h.n_step != 1 or h.shift:
+            raise ValueError(f"n_step={h.n_step}, shift={h.shift}: n-step samples and random shifts are the frame "
+                             "buffer's; drop them for a task with vector observations")
         from rl_course.lessons.td3_bipedal import vector_networks  # notebook 06's lesson, for vector observations
         actor, *critics = vector_networks(observation_shape[0], action_space.low, action_space.high, h.hidden)
         buffer = ReplayBuffer(h.buffer_size, observation_shape, action_space.shape, action_dtype=np.float32,
                               device=device)
     noise = GaussianNoise(action_dim, h.noise_sigma, seed)
-    return TD3Agent(env, buffer, actor, *critics, noise, seed, gamma=h.gamma, tau=h.tau,
+    return TD3Agent(env, buffer, actor, *critics, noise, seed, gamma=h.gamma, n_step=h.n_step, tau=h.tau,
                     lr_actor=h.lr_actor, lr_critic=h.lr_critic, batch_size=h.batch_size,
                     policy_delay=h.policy_delay, target_noise=h.target_noise, noise_clip=h.noise_clip,
                     saturation_penalty=h.saturation_penalty, noise_schedule=exploration_schedule(h, total_steps),

@@ -35,7 +35,7 @@ def test_each_distinct_variant_trains_once_per_seed_and_a_default_is_the_entry_s
         ablations.load_ablations("tiny")
     block = instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=2)
     assert sorted(path.name for path in (tmp_path / "runs").iterdir()) == [
-        f"tiny-ablation-{run}-seed{seed}.pt"
+        f"tiny-ablations-{run}-seed{seed}.pt"
         for run in ("default", "policy_delay=1", "twin_q=False") for seed in (0, 1)]
     assert block["wall_time_s"] > 0 and block["hardware"].endswith("2 run(s) at a time")
     assert pretrained.entry_of("tiny")["ablations"] == block  # written back to the registry
@@ -103,9 +103,9 @@ def test_an_interrupted_run_resumes_where_it_stopped(tiny, tmp_path, training_st
     whole, stopped = json.loads(json.dumps(tiny)), json.loads(json.dumps(tiny))
     whole["ablations"]["steps"] = 400
     stopped["ablations"]["steps"] = 200  # a first session that ends at step 200 (an episode's end), then a second
-    uninterrupted = instructor_ablations.train_run(whole, {"twin_q": False}, 1, tmp_path / "a.pt")
-    instructor_ablations.train_run(stopped, {"twin_q": False}, 1, tmp_path / "b.pt")
-    resumed = instructor_ablations.train_run(whole, {"twin_q": False}, 1, tmp_path / "b.pt")
+    uninterrupted = instructor_ablations.train_run(whole, "ablations", {"twin_q": False}, 1, tmp_path / "a.pt")
+    instructor_ablations.train_run(stopped, "ablations", {"twin_q": False}, 1, tmp_path / "b.pt")
+    resumed = instructor_ablations.train_run(whole, "ablations", {"twin_q": False}, 1, tmp_path / "b.pt")
     assert training_starts == [0, 0, 200]  # the second session went on from the checkpoint
     for metric in ablations.LOGGED:
         for one_piece, two_pieces in zip(uninterrupted[0][metric], resumed[0][metric]):
@@ -135,3 +135,27 @@ def test_every_registry_ablation_block_names_known_switches_and_loads_or_says_ho
                                                            variant.curves["episode_return"]):
                 assert steps[-1] == block["steps"] and (steps % block["eval_every"] == 0).all()
                 assert returns.shape == steps.shape and episode_steps[-1] <= block["steps"]
+
+
+def test_pilots_keep_the_entry_s_noise_schedule_change_the_recipe_and_end_with_a_test(tiny, tmp_path):
+    tiny["hyperparameters"].update(noise_sigma_end=0.05, noise_decay_from=0.5)
+    recipes = {"today": {}, "constant noise": {"noise_sigma_end": None, "noise_decay_from": None},
+               "early decay": {"noise_decay_from": 0.0, "noise_decay_until": 0.5}, "batch 8": {"batch_size": 8}}
+    tiny["pilots"] = {**tiny.pop("ablations"), "studies": {"recipe": recipes}, "constant_noise": False,
+                      "test_episodes": 2, "test_seed": 500, "seeds": [0], "file": "tiny-pilots.npz", "steps": 400}
+    pretrained.REGISTRY.write_text(json.dumps({"tiny": tiny}))
+    block = instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=1, block_name="pilots")
+    assert pretrained.entry_of("tiny")["pilots"] == block and block["wall_time_s"] > 0
+    runs = ablations.load_ablations("tiny", "pilots")
+    assert set(runs) == {("recipe", recipe) for recipe in recipes}
+    for variant in runs.values():
+        assert set(variant.measured) == {*ablations.DIAGNOSTICS, ablations.TESTED}
+        assert np.isfinite(variant.measured[ablations.TESTED]).all()
+    today = runs["recipe", "today"].curves["eval_return"][0][1]
+    own = training._train_deep("tiny", {**tiny, "steps": 400}, training.DEEP_BUILDERS["td3"], tmp_path / "own")
+    np.testing.assert_allclose(own["curves"][0], today, rtol=1e-6)  # the entry's own run, its decay included
+    # the noise is set at each episode's start: the second episode (step 200) explores with 0.05 early, 0.1 today
+    for recipe in ("early decay", "batch 8"):
+        assert not np.array_equal(runs["recipe", recipe].curves["eval_return"][0][1], today), recipe
+    with pytest.raises(pretrained.EntryError, match="tiny: ablations need a td3 entry with an 'ablations' block"):
+        instructor_ablations.ablate("tiny", tmp_path / "runs")

@@ -10,7 +10,7 @@ import torch
 
 from rl_course.buffers import ReplayBuffer
 from rl_course.envs import CarRacingPreprocessing, make_atari
-from rl_course.frame_buffers import FrameReplayBuffer
+from rl_course.frame_buffers import FrameReplayBuffer, random_shift
 from rl_course.instructor.bench.buffers import FrameStack
 from rl_course.network_blocks import frames_to_unit_range
 
@@ -314,3 +314,37 @@ def test_a_memory_s_checkpoint_holds_its_declared_settings_and_state_and_nothing
     for memory in (ReplayBuffer(4, (2,)), FrameReplayBuffer(10, (2, 2), 2)):
         declared = {*memory.SETTINGS, *memory.STATE}
         assert set(memory.state_dict()) == declared == set(vars(memory)) - {"device"}, type(memory).__name__
+
+
+def test_a_random_shift_moves_each_stack_as_one_and_repeats_the_edges():
+    frames = torch.zeros((64, 2, 9, 9), dtype=torch.uint8)
+    frames[:, :, 4, 4] = 200  # a dot in the middle of every frame
+    frames[:, 1, 0, :] = 7  # and the second frame's top row
+    shifted = random_shift(frames, 2, np.random.default_rng(0))
+    assert shifted.shape == frames.shape and shifted.dtype == torch.uint8
+    dots = [(shifted[row, 0] == 200).nonzero().tolist() for row in range(64)]
+    assert all(len(dot) == 1 for dot in dots)  # the dot moved, whole
+    offsets = {(r - 4, c - 4) for [[r, c]] in dots}
+    assert offsets <= {(dr, dc) for dr in range(-2, 3) for dc in range(-2, 3)} and len(offsets) > 10
+    for row, [[r, c]] in enumerate(dots):
+        assert shifted[row, 1, r, c] == 200  # both frames of a stack by the same offset
+        if r < 4:  # moved up: the top row is gone; moved down: it is repeated into the rows above it
+            assert not (shifted[row, 1] == 7).any()
+        else:
+            assert (shifted[row, 1, : r - 4 + 1] == 7).all() and not (shifted[row, 1, r - 4 + 1] == 7).any()
+
+
+def test_a_shifting_memory_samples_shifted_stacks_and_refuses_a_shift_as_large_as_the_frame():
+    memory = FrameReplayBuffer(50, (8, 8), 2, action_shape=(1,), action_dtype=np.float32, shift=2)
+    rng = np.random.default_rng(0)
+    for t in range(20):
+        memory.add(rng.integers(0, 255, (2, 8, 8)), np.zeros(1, np.float32), 0.0, rng.integers(0, 255, (2, 8, 8)),
+                   False, t % 10 == 9)
+    batch = memory.sample(32, np.random.default_rng(1))
+    assert batch.observations.shape == (32, 2, 8, 8) and batch.observations.dtype == torch.uint8
+    plain = FrameReplayBuffer(50, (8, 8), 2, action_shape=(1,), action_dtype=np.float32)
+    plain.load_state_dict({**memory.state_dict(), "shift": 0})
+    unshifted = plain.sample(32, np.random.default_rng(1))
+    assert not torch.equal(batch.observations, unshifted.observations)
+    with pytest.raises(ValueError, match="shift is the most pixels a sampled frame moves"):
+        FrameReplayBuffer(50, (8, 8), 2, shift=8)

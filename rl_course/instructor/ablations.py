@@ -1,6 +1,6 @@
-"""Training a TD3 entry's ablations at their full budget, a few seeds each, resumable, side by side in processes.
+"""Training a TD3 entry's ablations (or pilots) at their budget, a few seeds each, resumable, side by side.
 
-    python -m rl_course.pretrained ablate carracing-td3 [--jobs 2] [--checkpoint-dir runs/pretrained]
+    python -m rl_course.pretrained ablate carracing-td3 [--block pilots] [--jobs 2] [--checkpoint-dir runs/pretrained]
 
 Each run (a variant and a seed) checkpoints into ``checkpoint_dir``: the same command resumes the
 unfinished runs and reads the finished ones back. ``jobs`` runs train side by side, each in its own
@@ -11,29 +11,31 @@ every variant's first seeds. The studies, switches and measurements are :mod:`rl
 from __future__ import annotations
 
 import multiprocessing
+import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from rl_course import pretrained, td3
-from rl_course.ablations import AGENT_SWITCHES, DIAGNOSTICS, HYPERPARAMETER_SWITCHES, LOGGED, diagnose, runs_of
+from rl_course import ablations, pretrained, td3
 from rl_course.instructor import training
 
 
-def train_run(entry: dict, switches: dict, seed: int, checkpoint: Path) -> tuple[dict, dict, float]:
-    """One variant, one seed: its series ``metric -> (steps, values)`` of :data:`LOGGED`, its
-    :func:`diagnose` measurements, and its seconds (training, evaluations)."""
-    budget = entry["ablations"]
-    # a constant exploration noise: a decay would start at the warm-up's end of so short a run, and the noise
-    # study compares levels
-    h = {key: value for key, value in entry["hyperparameters"].items()
-         if key not in ("noise_sigma_end", "noise_decay_from")}
-    h.update({key: switches[key] for key in HYPERPARAMETER_SWITCHES if key in switches})
+def train_run(entry: dict, block_name: str, switches: dict, seed: int,
+              checkpoint: Path) -> tuple[dict, dict, float]:
+    """One variant, one seed: its series ``metric -> (steps, values)`` of :data:`ablations.LOGGED`, its
+    :func:`ablations.diagnose` measurements (and its test's mean, where the block has one), and its seconds."""
+    budget = entry[block_name]
+    h = dict(entry["hyperparameters"])
+    if budget.get("constant_noise", True):
+        # the ablations' noise study compares levels, and a decay would start at the warm-up's end of so short a run
+        h = {key: value for key, value in h.items() if key not in ("noise_sigma_end", "noise_decay_from")}
+    h.update({key: switches[key] for key in ablations.HYPERPARAMETER_SWITCHES if key in switches})
+    h = {key: value for key, value in h.items() if value is not None}  # a switch to None takes the setting out
     reward_kwargs = entry.get("train_env_kwargs", {}) if switches.get("custom_reward", True) else {}
     agent = td3.build_td3_agent(pretrained.make_env(entry, **reward_kwargs), h, budget["steps"], seed,
-                                switches={key: switches.get(key, True) for key in AGENT_SWITCHES})
+                                switches={key: switches.get(key, True) for key in ablations.AGENT_SWITCHES})
     if checkpoint.exists():
         agent.load_checkpoint(checkpoint)
     eval_seed = entry.get("eval_seed", pretrained.DEFAULT_EVALUATION_SEED)
@@ -41,42 +43,51 @@ def train_run(entry: dict, switches: dict, seed: int, checkpoint: Path) -> tuple
     metrics = agent.train(budget["steps"], warmup_steps=h["warmup_steps"], update_every=h["update_every"],
                           eval_every=budget["eval_every"], eval_seeds=eval_seeds, eval_env=pretrained.make_env(entry),
                           checkpoint_path=checkpoint, checkpoint_every=entry["checkpoint_every"], progress=False)
-    measured = diagnose(agent, agent.env, eval_seeds, h["warmup_steps"])
-    return ({metric: metrics.series(metric) for metric in LOGGED}, measured,
-            agent.train_seconds + agent.eval_seconds)
+    measured = ablations.diagnose(agent, agent.env, eval_seeds, h["warmup_steps"])
+    seconds = agent.train_seconds + agent.eval_seconds
+    if "test_episodes" in budget:  # on tracks apart from the evaluations', on the task's own reward
+        test_seeds = range(budget["test_seed"], budget["test_seed"] + budget["test_episodes"])
+        started = time.perf_counter()
+        measured[ablations.TESTED] = agent.evaluate(test_seeds, pretrained.make_env(entry)).mean
+        seconds += time.perf_counter() - started
+    return {metric: metrics.series(metric) for metric in ablations.LOGGED}, measured, seconds
 
 
-def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1) -> dict:
-    """Train entry ``name``'s ablations, write their curves and measurements file, and the block's wall time
-    and hardware."""
+def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1, block_name: str = "ablations") -> dict:
+    """Train entry ``name``'s ablations (or its pilots, ``block_name="pilots"``), write their curves and
+    measurements file, and the block's wall time and hardware."""
     entry = pretrained.entry_of(name)
-    if entry["algorithm"] != "td3" or "ablations" not in entry:
-        raise pretrained.EntryError(f"{name}: ablations need a td3 entry with an 'ablations' block")
+    if block_name not in ablations.BLOCKS:
+        raise ValueError(f"the blocks of runs are {', '.join(ablations.BLOCKS)}; got {block_name!r}")
+    if entry["algorithm"] != "td3" or block_name not in entry:
+        raise pretrained.EntryError(f"{name}: {block_name} need a td3 entry with an {block_name!r} block")
     if jobs < 1:
         raise ValueError(f"jobs is how many runs train at once, at least 1; got {jobs}")
-    runs = runs_of(entry["ablations"]["studies"])
-    seeds = entry["ablations"].get("seeds", entry["seeds"][:1])
-    finished = train_runs(name, entry, runs, seeds, Path(checkpoint_dir), jobs)
+    block = entry[block_name]
+    runs = ablations.runs_of(block["studies"])
+    seeds = block.get("seeds", entry["seeds"][:1])
+    finished = train_runs(name, entry, block_name, runs, seeds, Path(checkpoint_dir), jobs)
     if len({tuple(series["eval_return"][0]) for series, *_ in finished.values()}) > 1:
         raise pretrained.EntryError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
                          "were some checkpointed under another budget? Move them away and rerun")
-    arrays = {"runs": np.array(list(runs)), "seeds": np.array(seeds), "diagnostic_names": np.array(DIAGNOSTICS),
+    measured = (*ablations.DIAGNOSTICS, ablations.TESTED) if "test_episodes" in block else ablations.DIAGNOSTICS
+    arrays = {"runs": np.array(list(runs)), "seeds": np.array(seeds), "diagnostic_names": np.array(measured),
               "seconds": np.array([[finished[run, seed][2] for seed in seeds] for run in runs]),
-              "diagnostics": np.array([[[finished[run, seed][1][d] for d in DIAGNOSTICS] for seed in seeds]
+              "diagnostics": np.array([[[finished[run, seed][1][d] for d in measured] for seed in seeds]
                                        for run in runs])}
     for r, run in enumerate(runs):  # the series differ in length (episodes): one pair of arrays each
         for k, seed in enumerate(seeds):
             for metric, (steps, values) in finished[run, seed][0].items():
                 arrays[f"{metric}_steps_{r}_{k}"], arrays[f"{metric}_{r}_{k}"] = steps, values.astype(np.float32)
-    training.write_arrays(pretrained.FOLDER / entry["ablations"]["file"], arrays)
-    written = training.update_entry(name, lambda fresh: fresh["ablations"].update(
+    training.write_arrays(pretrained.FOLDER / block["file"], arrays)
+    written = training.update_entry(name, lambda fresh: fresh[block_name].update(
         wall_time_s=round(float(arrays["seconds"].sum()), 1),
         hardware=f"{training.hardware()}, {min(jobs, len(runs) * len(seeds))} run(s) at a time"))
-    return written["ablations"]
+    return written[block_name]
 
 
-def train_runs(name: str, entry: dict, runs: dict[str, dict], seeds: list[int], checkpoint_dir: Path,
-               jobs: int) -> dict:
+def train_runs(name: str, entry: dict, block_name: str, runs: dict[str, dict], seeds: list[int],
+               checkpoint_dir: Path, jobs: int) -> dict:
     """``(run, seed) -> (series, measured, seconds)`` of :func:`train_run`, ``jobs`` runs at a time, a line
     printed as each ends."""
     checkpoint_dir.mkdir(parents=True, exist_ok=True)
@@ -86,8 +97,8 @@ def train_runs(name: str, entry: dict, runs: dict[str, dict], seeds: list[int], 
     # spawned, not forked: each process starts its own torch, on the entry's threads as its own run
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
                              initializer=torch.set_num_threads, initargs=(threads,)) as pool:
-        futures = {pool.submit(train_run, entry, switches, seed,
-                               checkpoint_dir / f"{name}-ablation-{run}-seed{seed}.pt"): (run, seed)
+        futures = {pool.submit(train_run, entry, block_name, switches, seed,
+                               checkpoint_dir / f"{name}-{block_name}-{run}-seed{seed}.pt"): (run, seed)
                    for seed in seeds for run, switches in runs.items()}
         for future in as_completed(futures):  # the full budget's runs end minutes apart
             run, seed = futures[future]

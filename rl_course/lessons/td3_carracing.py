@@ -83,7 +83,8 @@ class TD3Agent(TD3BaseAgent):
             else:
                 next_actions = self.target_actor_net(batch.next_observations)
         second = self.target_critic_net2 if self.twin_q else self.target_critic_net1
-        targets = clipped_double_q_target(batch, self.target_critic_net1, second, next_actions, self.gamma)
+        targets = clipped_double_q_target(batch, self.target_critic_net1, second, next_actions,
+                                          self.bootstrap_discount)
         losses = {"critic_loss1": critic_step(self.critic_net1, self.critic_opt1, batch, targets)}
         if self.twin_q:
             losses["critic_loss2"] = critic_step(self.critic_net2, self.critic_opt2, batch, targets)

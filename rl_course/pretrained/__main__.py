@@ -30,8 +30,11 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("name")
     train.add_argument("--checkpoint-dir", default="runs/pretrained",
                        help="where long runs checkpoint, and resume from (default %(default)s)")
-    ablate = commands.add_parser("ablate", help="train a TD3 entry's ablations at their full budget")
+    ablate = commands.add_parser("ablate", help="train a TD3 entry's ablations, or its pilots, at their budget")
     ablate.add_argument("name")
+    ablate.add_argument("--block", choices=("ablations", "pilots"), default="ablations",
+                        help="the entry's block of runs: the ablations of its tricks, or the pilots of candidate "
+                             "recipes (default %(default)s)")
     ablate.add_argument("--jobs", type=positive_int, default=1, help="runs trained at once, each in its own process")
     ablate.add_argument("--checkpoint-dir", default="runs/pretrained",
                         help="where the runs checkpoint, and resume from (default %(default)s)")
@@ -55,8 +58,8 @@ def main(argv: list[str] | None = None) -> None:
             print(result.table())
             print(json.dumps({"name": args.name, **result.summary()}))
         elif args.command == "ablate":
-            block = instructor_tool("ablations").ablate(args.name, args.checkpoint_dir, args.jobs)
-            print(f"ablated {args.name} in {block['wall_time_s']} s of runs on {block['hardware']}")
+            block = instructor_tool("ablations").ablate(args.name, args.checkpoint_dir, args.jobs, args.block)
+            print(f"trained {args.name}'s {args.block} in {block['wall_time_s']} s of runs on {block['hardware']}")
         else:
             entry = instructor_tool("training").train(args.name, args.checkpoint_dir)
             print(f"trained {args.name} in {entry['wall_time_s']} s on {entry['hardware']}")
