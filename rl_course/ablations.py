@@ -135,11 +135,13 @@ def diagnose(agent, env, seeds, warmup_steps: int) -> dict[str, float]:
 @dataclass(frozen=True)
 class Variant:
     """One variant's runs, one per seed: ``curves[metric][k]`` is seed k's ``(steps, values)`` of a metric of
-    :data:`LOGGED`, ``measured[name][k]`` its :func:`diagnose` figure."""
+    :data:`LOGGED`, ``measured[name][k]`` its :func:`diagnose` figure (and its test's, :data:`TESTED`),
+    ``seconds[k]`` what its training and evaluations took."""
 
     seeds: tuple[int, ...]
     curves: dict[str, list[tuple[np.ndarray, np.ndarray]]]
     measured: dict[str, np.ndarray]
+    seconds: np.ndarray
 
 
 def load_ablations(name: str, block_name: str = "ablations") -> dict[tuple[str, str], Variant]:
@@ -151,7 +153,8 @@ def load_ablations(name: str, block_name: str = "ablations") -> dict[tuple[str, 
         runs = {run: Variant(seeds,
                              {metric: [(data[f"{metric}_steps_{r}_{k}"], data[f"{metric}_{r}_{k}"])
                                        for k in range(len(seeds))] for metric in LOGGED},
-                             {diagnostic: data["diagnostics"][r, :, d] for d, diagnostic in enumerate(names)})
+                             {diagnostic: data["diagnostics"][r, :, d] for d, diagnostic in enumerate(names)},
+                             data["seconds"][r])
                 for r, run in enumerate(data["runs"].tolist())}
     return {(study, variant): runs[run_name(switches)]
             for study, variants in block["studies"].items() for variant, switches in variants.items()}

@@ -56,6 +56,7 @@ def test_carracing_benchmark_times_both_designs_of_the_real_training_loop():
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
     figures = json.loads(lines[-1])
-    assert {"baseline_steps_per_s", "steps_per_s", "ratio", "shipped_steps_per_s"} <= set(figures)
+    assert {"baseline_steps_per_s", "steps_per_s", "ratio", "shipped_steps_per_s", "busy_baseline_steps_per_s",
+            "busy_steps_per_s", "busy_ratio"} <= set(figures)
     assert figures["steps_each"] == 4 and figures["baseline_threads"] == 1 and figures["threads"] == 2
     assert any(line.startswith("baseline") for line in lines) and any(line.startswith("new") for line in lines)

@@ -206,6 +206,7 @@ class UpdateWith(td3_carracing.TD3Agent):
     saturation_on = "observations"  # "next_observations": the saturation penalty on the next states
     actor_first = False  # the actor's step before the critics'
     written_in = False  # TD3's usual gamma, target noise and noise clip instead of the agent's
+    second_batch = False  # the actor learns from a batch of its own, a second draw of the memory
 
     def update_behavior_network(self):
         batch = self.replay_buffer.sample(self.batch_size, self.rng)
@@ -231,7 +232,7 @@ class UpdateWith(td3_carracing.TD3Agent):
         if twin:
             td3_carracing.critic_step(self.critic_net2, self.critic_opt2, batch, targets)
         if not self.actor_first:
-            self.actor_step(batch)
+            self.actor_step(self.replay_buffer.sample(self.batch_size, self.rng) if self.second_batch else batch)
         return {}
 
     def actor_step(self, batch):
@@ -275,6 +276,8 @@ def test_update_with_no_switch_is_right(capsys):
     (update_with(saturation_on="next_observations"), "actor_net differs from TD3's; the actor climbs critic 1"),
     (update_with(actor_first=True), "actor_net differs from TD3's; the actor climbs critic 1"),
     (update_with(written_in=True), "critic_net1 differs from TD3's; the critics learn"),
+    (update_with(second_batch=True), "differs from TD3's; .* random draws, which the check replays in TD3's order: "
+                                     "one batch per update"),
 ])
 def test_update_mistakes_are_named(agent_class, phrase):
     with pytest.raises(AssertionError, match=phrase):

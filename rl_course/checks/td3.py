@@ -239,8 +239,14 @@ def _check_updates(name: str, student, expected: dict, setting: str, twin_q: boo
         for network in got:
             if not close(got[network], expected[step][network], atol=1e-6):
                 raise AssertionError(f"{name}: after step {step}, {network} differs from TD3's; "
-                                     + _hint(network, setting))
+                                     + _hint(network, setting) + RANDOM_DRAWS)
         before = got
+
+
+# the reference makes the same random draws in the same order; a solution that draws otherwise learns from other data
+RANDOM_DRAWS = ("; if that is what yours does, look at its random draws, which the check replays in TD3's order: one "
+                "batch per update, self.replay_buffer.sample(self.batch_size, self.rng), and then the target noise, "
+                "drawn once inside smoothed_target_action")
 
 
 def _hint(network: str, setting: str) -> str:
