@@ -16,7 +16,8 @@ acts on, taken at the run's end.
 
 The entry's ``"pilots"`` block has the same shape and compares candidate recipes instead of tricks:
 short runs of the entry's recipe with a change or two (``n_step``, ``shift``, ``batch_size``, the
-exploration schedule), chosen between before a long run is spent on one. Its runs keep the entry's
+exploration schedule), chosen between before a long run is spent on one. Its ``recipe`` (settings over
+the entry's) keeps the recipe it started from when the entry's changes after it; its runs keep their
 exploration schedule (``"constant_noise": false``) and end with a test on ``test_episodes`` tracks from
 ``test_seed``, on the task's own reward, its mean kept as ``test_return``:
 ``python -m rl_course.pretrained ablate NAME --block pilots``.

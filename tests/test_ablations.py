@@ -137,12 +137,13 @@ def test_every_registry_ablation_block_names_known_switches_and_loads_or_says_ho
                 assert returns.shape == steps.shape and episode_steps[-1] <= block["steps"]
 
 
-def test_pilots_keep_the_entry_s_noise_schedule_change_the_recipe_and_end_with_a_test(tiny, tmp_path):
-    tiny["hyperparameters"].update(noise_sigma_end=0.05, noise_decay_from=0.5)
+def test_pilots_keep_their_recipe_s_noise_schedule_change_the_recipe_and_end_with_a_test(tiny, tmp_path):
+    measured_recipe = {"noise_sigma_end": 0.05, "noise_decay_from": 0.5}  # the block's, over the entry's since
     recipes = {"today": {}, "constant noise": {"noise_sigma_end": None, "noise_decay_from": None},
                "early decay": {"noise_decay_from": 0.0, "noise_decay_until": 0.5}, "batch 8": {"batch_size": 8}}
     tiny["pilots"] = {**tiny.pop("ablations"), "studies": {"recipe": recipes}, "constant_noise": False,
-                      "test_episodes": 2, "test_seed": 500, "seeds": [0], "file": "tiny-pilots.npz", "steps": 400}
+                      "test_episodes": 2, "test_seed": 500, "seeds": [0], "file": "tiny-pilots.npz", "steps": 400,
+                      "recipe": measured_recipe}
     pretrained.REGISTRY.write_text(json.dumps({"tiny": tiny}))
     block = instructor_ablations.ablate("tiny", tmp_path / "runs", jobs=1, block_name="pilots")
     assert pretrained.entry_of("tiny")["pilots"] == block and block["wall_time_s"] > 0
@@ -152,7 +153,8 @@ def test_pilots_keep_the_entry_s_noise_schedule_change_the_recipe_and_end_with_a
         assert set(variant.measured) == {*ablations.DIAGNOSTICS, ablations.TESTED}
         assert np.isfinite(variant.measured[ablations.TESTED]).all()
     today = runs["recipe", "today"].curves["eval_return"][0][1]
-    own = training._train_deep("tiny", {**tiny, "steps": 400}, training.DEEP_BUILDERS["td3"], tmp_path / "own")
+    own_entry = {**tiny, "steps": 400, "hyperparameters": {**tiny["hyperparameters"], **measured_recipe}}
+    own = training._train_deep("tiny", own_entry, training.DEEP_BUILDERS["td3"], tmp_path / "own")
     np.testing.assert_allclose(own["curves"][0], today, rtol=1e-6)  # the entry's own run, its decay included
     # the noise is set at each episode's start: the second episode (step 200) explores with 0.05 early, 0.1 today
     for recipe in ("early decay", "batch 8"):

@@ -27,7 +27,8 @@ def train_run(entry: dict, block_name: str, switches: dict, seed: int,
     """One variant, one seed: its series ``metric -> (steps, values)`` of :data:`ablations.LOGGED`, its
     :func:`ablations.diagnose` measurements (and its test's mean, where the block has one), and its seconds."""
     budget = entry[block_name]
-    h = dict(entry["hyperparameters"])
+    # a block keeps the recipe it measured (its "recipe": settings over the entry's), however the entry's changes later
+    h = {**entry["hyperparameters"], **budget.get("recipe", {})}
     if budget.get("constant_noise", True):
         # the ablations' noise study compares levels, and a decay would start at the warm-up's end of so short a run
         h = {key: value for key, value in h.items() if key not in ("noise_sigma_end", "noise_decay_from")}
