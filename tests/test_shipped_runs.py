@@ -22,7 +22,7 @@ DEEP_ENTRIES = {
     "pendulum-ddpg": (20, -200.0),  # swung up and held; recorded: -119.4 ± 82.4
     "pong-dqn": (5, 15.0),  # games won by a wide margin; recorded: 20.4, all won
     "bipedal-td3": (10, 250.0),  # a fall costs about 100 of a walk's 325: two falls in ten still pass
-    "carracing-td3": (10, 200.0),  # recorded: 409.7 ± 212.4, a mean's standard error of 67
+    "carracing-td3": (10, 400.0),  # recorded: 685.5 ± 183.6, a mean's standard error of 58
 }
 
 
