@@ -27,7 +27,8 @@ from rl_course.lessons.policy_gradients import (
     policy_gradient_loss,
     returns_to_go,
 )
-from rl_course.network_blocks import mlp
+from rl_course.network_blocks import frames_to_unit_range, mlp
+from rl_course.networks import PIXEL_FEATURES, pixel_encoder
 
 
 # ------------------------------------------------------------- the cross-entropy method
@@ -208,6 +209,70 @@ class ActorCritic(nn.Module):
         self.value = ValueNetwork(obs_dim, hidden)
 
 
+class BoundedBeta:
+    """A Beta distribution per action dimension, stretched onto ``[low, high]``: a policy on bounded actions.
+
+    A Gaussian clipped to the bounds puts probability on the bounds themselves that its log-probability
+    does not see; a Beta lives on the interval (Chou et al. 2017). ``alpha``, ``beta``: ``(batch, action_dim)``,
+    both above 1, so the density is 0 at the bounds and has one peak, its ``mode``. Log-probabilities and
+    entropies are summed over the dimensions: ``(batch,)``.
+    """
+
+    EDGE = 1e-6  # an action on a bound has zero density; it is read just inside
+
+    def __init__(self, alpha: torch.Tensor, beta: torch.Tensor, low: torch.Tensor, high: torch.Tensor):
+        self.unit = torch.distributions.Beta(alpha, beta)
+        self.low, self.width = low, high - low
+
+    def sample(self) -> torch.Tensor:
+        return self.low + self.width * self.unit.sample()
+
+    def log_prob(self, actions: torch.Tensor) -> torch.Tensor:
+        unit = ((actions - self.low) / self.width).clamp(self.EDGE, 1 - self.EDGE)
+        return (self.unit.log_prob(unit) - torch.log(self.width)).sum(-1)
+
+    def entropy(self) -> torch.Tensor:
+        return (self.unit.entropy() + torch.log(self.width)).sum(-1)
+
+    @property
+    def mode(self) -> torch.Tensor:
+        alpha, beta = self.unit.concentration1, self.unit.concentration0
+        return self.low + self.width * (alpha - 1) / (alpha + beta - 2)
+
+
+class PixelActorCritic(nn.Module):
+    """PPO's networks for frame stacks ``(batch, k, 64, 64)`` uint8: one encoder (``pixel_encoder``) under a
+    Beta policy head over the bounded actions and a value head; both heads' gradients train the encoder."""
+
+    def __init__(self, action_low: np.ndarray, action_high: np.ndarray, stack_size: int = 4, hidden: int = 256):
+        super().__init__()
+        self.encoder = pixel_encoder(stack_size)
+        self.action_dim = len(action_low)
+        self.policy_head = mlp([PIXEL_FEATURES, hidden, 2 * self.action_dim])
+        self.value_head = mlp([PIXEL_FEATURES, hidden, 1])
+        self.register_buffer("action_low", torch.as_tensor(action_low, dtype=torch.float32))
+        self.register_buffer("action_high", torch.as_tensor(action_high, dtype=torch.float32))
+
+    def policy(self, frames: torch.Tensor) -> BoundedBeta:
+        concentrations = F.softplus(self.policy_head(self.encoder(frames_to_unit_range(frames)))) + 1
+        alpha, beta = concentrations.split(self.action_dim, dim=-1)
+        return BoundedBeta(alpha, beta, self.action_low, self.action_high)
+
+    def value(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.value_head(self.encoder(frames_to_unit_range(frames))).squeeze(1)
+
+
+def ppo_networks(envs: gym.vector.VectorEnv, hidden: tuple[int, ...] = (64, 64)) -> nn.Module:
+    """The networks for the environments' spaces: discrete actions on vectors, or bounded actions on frames."""
+    observation_space, action_space = envs.single_observation_space, envs.single_action_space
+    if isinstance(action_space, gym.spaces.Discrete) and len(observation_space.shape) == 1:
+        return ActorCritic(observation_space.shape[0], int(action_space.n), hidden)
+    if isinstance(action_space, gym.spaces.Box) and len(observation_space.shape) == 3:
+        return PixelActorCritic(action_space.low, action_space.high, observation_space.shape[0], hidden[0])
+    raise ValueError(f"PPO here plays discrete actions on vector observations or bounded actions on frame stacks; "
+                     f"got {action_space} on observations of shape {observation_space.shape}")
+
+
 @dataclass
 class Rollout:
     """``T`` steps of ``n_envs`` environments: observations ``(T, n_envs, obs_dim)``, the rest ``(T, n_envs)``."""
@@ -245,11 +310,11 @@ class PPO:
         self.steps_per_rollout, self.epochs, self.minibatches = steps_per_rollout, epochs, minibatches
         self.gamma, self.lam, self.clip = gamma, lam, clip
         self.value_coef, self.entropy_coef, self.max_grad_norm = value_coef, entropy_coef, max_grad_norm
-        self.networks = ActorCritic(envs.single_observation_space.shape[0], envs.single_action_space.n, hidden)
+        self.networks = ppo_networks(envs, hidden)
         self.optimizer = torch.optim.Adam(self.networks.parameters(), lr=lr, eps=1e-5)
         self.rng = np.random.default_rng(seed)
         observation, _ = envs.reset(seed=seed)
-        self.observation = torch.as_tensor(observation, dtype=torch.float32)
+        self.observation = torch.as_tensor(observation)
         self.total_steps = 0
         self.episode_returns: list[tuple[int, float]] = []  # (step, return) of each finished episode
         self._running = np.zeros(envs.num_envs)
@@ -263,18 +328,18 @@ class PPO:
                 actions = distribution.sample()
                 values = self.networks.value(self.observation)
             observation, rewards, terminated, truncated, info = self.envs.step(actions.numpy())
-            following = torch.as_tensor(observation, dtype=torch.float32)
+            following = torch.as_tensor(observation)
             last = following.clone()  # the next state of this step: the final one where an episode ended
             if "final_obs" in info:
                 for k in np.flatnonzero(info["_final_obs"]):
-                    last[k] = torch.as_tensor(info["final_obs"][k], dtype=torch.float32)
+                    last[k] = torch.as_tensor(info["final_obs"][k])
             with torch.no_grad():
                 next_values = self.networks.value(last)
             for name, value in (("observations", self.observation), ("actions", actions),
                                 ("log_probs", distribution.log_prob(actions)), ("values", values),
                                 ("next_values", next_values), ("rewards", torch.as_tensor(rewards)),
                                 ("terminated", torch.as_tensor(terminated)), ("truncated", torch.as_tensor(truncated))):
-                rows[name].append(value.float() if name != "actions" else value)
+                rows[name].append(value if name in ("observations", "actions") else value.float())
             self._count_episodes(rewards, terminated | truncated)
             self.observation = following
         return Rollout(**{name: torch.stack(values) for name, values in rows.items()})
@@ -330,11 +395,13 @@ class PPO:
         return log
 
     def policy(self):
-        """The greedy policy for one environment: ``observation -> action``, the most probable action."""
+        """The greedy policy for one environment: ``observation -> action``, the distribution's mode."""
+        discrete = isinstance(self.envs.single_action_space, gym.spaces.Discrete)
+
         def act(observation):
             with torch.no_grad():
-                logits = self.networks.policy.logits(torch.as_tensor(observation, dtype=torch.float32).unsqueeze(0))
-            return int(logits.argmax())
+                action = self.networks.policy(torch.as_tensor(observation).unsqueeze(0)).mode[0]
+            return int(action) if discrete else action.numpy()
         return act
 
 
