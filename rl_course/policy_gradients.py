@@ -302,9 +302,6 @@ class PPO:
                  minibatches: int = 4, gamma: float = 0.99, lam: float = 0.95, clip: float = 0.2,
                  value_coef: float = 0.5, entropy_coef: float = 0.01, lr: float = 2.5e-4,
                  max_grad_norm: float = 0.5, hidden: tuple[int, ...] = (64, 64)):
-        if envs.metadata.get("autoreset_mode") != gym.vector.AutoresetMode.SAME_STEP:
-            raise ValueError("PPO's environments reset in the step an episode ends: build the vector env with "
-                             "autoreset_mode=gym.vector.AutoresetMode.SAME_STEP")
         torch.manual_seed(seed)
         self.envs, self.seed = envs, seed
         self.steps_per_rollout, self.epochs, self.minibatches = steps_per_rollout, epochs, minibatches
@@ -313,11 +310,17 @@ class PPO:
         self.networks = ppo_networks(envs, hidden)
         self.optimizer = torch.optim.Adam(self.networks.parameters(), lr=lr, eps=1e-5)
         self.rng = np.random.default_rng(seed)
-        observation, _ = envs.reset(seed=seed)
-        self.observation = torch.as_tensor(observation)
         self.total_steps = 0
         self.episode_returns: list[tuple[int, float]] = []  # (step, return) of each finished episode
-        self._running = np.zeros(envs.num_envs)
+        self._start(seed)
+
+    def _start(self, seed: int) -> None:
+        if self.envs.metadata.get("autoreset_mode") != gym.vector.AutoresetMode.SAME_STEP:
+            raise ValueError("PPO's environments reset in the step an episode ends: build the vector env with "
+                             "autoreset_mode=gym.vector.AutoresetMode.SAME_STEP")
+        observation, _ = self.envs.reset(seed=seed)
+        self.observation = torch.as_tensor(observation)
+        self._running = np.zeros(self.envs.num_envs)
 
     def collect(self) -> Rollout:
         """Play ``steps_per_rollout`` steps in every environment with the current policy."""
@@ -409,3 +412,4 @@ def cartpole_envs(n_envs: int) -> gym.vector.SyncVectorEnv:
     """``n_envs`` CartPoles that reset in the step an episode ends, as :class:`PPO` needs."""
     return gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1") for _ in range(n_envs)],
                                     autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+

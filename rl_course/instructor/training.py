@@ -107,6 +107,35 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
     return {**arrays, "eval_steps": eval_steps}
 
 
+def _train_ppo(name: str, entry: dict, checkpoint_dir: Path | None) -> dict:
+    """Train a ``"ppo"`` entry's first seed, checkpointed after every rollout in ``checkpoint_dir`` (a rerun
+    resumes it), and ship the weights :func:`choose_snapshot` chooses among its evaluations."""
+    if checkpoint_dir is None or entry.get("keep") != "best":
+        raise pretrained.EntryError(f"{name}: a PPO entry ships its best evaluation (\"keep\": \"best\"), chosen "
+                                    "among the snapshots it keeps in a checkpoint_dir")
+    from rl_course.episodic_ppo import build_ppo_agent  # notebook 07's, which the earlier entries need not load
+    seed = entry["seeds"][0]
+    agent = build_ppo_agent(entry, seed)
+    checkpoint, snapshots = checkpoint_dir / f"{name}-seed{seed}.pt", checkpoint_dir / f"{name}-seed{seed}-snapshots"
+    if checkpoint.exists():
+        agent.load_checkpoint(checkpoint)
+        print(f"{name} seed {seed}: resumed from {checkpoint} at step {agent.total_steps:,}", flush=True)
+    eval_env, eval_seed = pretrained.make_env(entry), entry["eval_seed"]
+    metrics = agent.run(entry["steps"], eval_every=entry["eval_every"],
+                        eval_seeds=range(eval_seed, eval_seed + entry["eval_episodes"]), eval_env=eval_env,
+                        checkpoint_path=checkpoint, snapshot_dir=snapshots)
+    choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
+    ship_snapshot(snapshots / f"step{choice['shipped_step']}.pt", entry["weights"])
+    eval_steps, returns = metrics.series("eval_return")
+    arrays = {"curves": returns[None].astype(np.float32), "eval_steps": eval_steps,
+              "train_seconds": np.array([agent.train_seconds]), "eval_seconds": np.array([agent.eval_seconds]),
+              **choice}
+    arrays["episode_steps"], arrays["episode_returns"] = metrics.series("episode_return")
+    for figure in ("clip_fraction", "approx_kl", "entropy", "value_loss"):  # each update's, for the notebook's plots
+        arrays["update_steps"], arrays[figure] = metrics.series(figure)
+    return arrays
+
+
 def ship_snapshot(snapshot: Path, file: str) -> None:
     """Copy a run's snapshot of weights into the package as ``file``, atomically."""
     atomic_write(pretrained.FOLDER / file, lambda path: shutil.copyfile(snapshot, path))
@@ -163,7 +192,7 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
     ``torch_threads`` (default one: faster for the small networks), as the registry's hardware line records.
     """
     entry = pretrained.entry_of(name)
-    if entry["algorithm"] != "q_learning" and entry["algorithm"] not in DEEP_BUILDERS:
+    if entry["algorithm"] not in ("q_learning", "ppo") and entry["algorithm"] not in DEEP_BUILDERS:
         raise pretrained.EntryError(f"{name}: no trainer for algorithm {entry['algorithm']!r}")
     # a run's thread count is part of it: a resumed run must round its sums as it did before
     torch.set_num_threads(entry.get("torch_threads", 1))
@@ -173,7 +202,10 @@ def train(name: str, checkpoint_dir: str | Path | None = None) -> dict:
         wall_time = round(time.perf_counter() - start, 1)
     else:
         checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
-        arrays = _train_deep(name, entry, DEEP_BUILDERS[entry["algorithm"]], checkpoint_dir)
+        if entry["algorithm"] == "ppo":
+            arrays = _train_ppo(name, entry, checkpoint_dir)
+        else:
+            arrays = _train_deep(name, entry, DEEP_BUILDERS[entry["algorithm"]], checkpoint_dir)
         # a resumed run's time is the sum over its sessions, as its checkpoints counted it
         wall_time = round(float(arrays["train_seconds"].sum() + arrays["eval_seconds"].sum()
                                 + arrays.get("validation_seconds", 0.0)), 1)

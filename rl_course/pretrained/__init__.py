@@ -36,7 +36,8 @@ DEFAULT_EVALUATION_SEED = 10_000  # episode i of an evaluation is reset with see
 # a registry entry's network class -> the module that defines it, imported when an entry asks for it: an
 # entry of notebook 02 loads none of the later notebooks' lessons
 NETWORKS = {"QNetwork": "rl_course.network_blocks", "NatureCNN": "rl_course.lessons.dqn_pong",
-            "Actor": "rl_course.networks", "PixelActor": "rl_course.networks"}
+            "Actor": "rl_course.networks", "PixelActor": "rl_course.networks",
+            "PixelActorCritic": "rl_course.policy_gradients"}
 
 
 def make_env(entry: dict, **kwargs) -> gym.Env:
@@ -104,10 +105,16 @@ def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
 
 
 def network_policy(entry: dict, network: torch.nn.Module):
-    """``observation -> action``: the actor of a DDPG or TD3 entry, greedy on a DQN entry's Q-network."""
+    """``observation -> action``: the actor of a DDPG or TD3 entry, the mode of a PPO entry's policy, greedy on a
+    DQN entry's Q-network."""
     if entry["algorithm"] in ("ddpg", "td3"):
         from rl_course.lessons.ddpg import deterministic_policy  # notebook 04's lesson, for its entries and later ones
         return deterministic_policy(network)
+    if entry["algorithm"] == "ppo":
+        def most_likely(observation):
+            with torch.no_grad():
+                return network.policy(torch.as_tensor(observation).unsqueeze(0)).mode[0].numpy()
+        return most_likely
 
     def greedy(observation):
         with torch.no_grad():

@@ -1,0 +1,91 @@
+"""rl_course.episodic_ppo: PPO on whole seeded episodes, the scheme a long CarRacing run resumes by."""
+
+import pytest
+import torch
+
+from rl_course import pretrained
+from rl_course.envs import make_carracing
+from rl_course.episodic_ppo import POLICY_NETWORK, EpisodicPPO, carracing_envs
+from rl_course.evaluation import evaluate
+from rl_course.instructor import training
+
+SHORT = {"max_brake": 0.2, "max_episode_steps": 4 * 6}  # six agent steps an episode
+
+
+def small_ppo(seed=0):
+    return EpisodicPPO(carracing_envs(2, **SHORT), seed, first_track=500, epochs=2, minibatches=2, hidden=(32,))
+
+
+def test_a_rollout_is_one_whole_episode_per_environment_end_to_end():
+    ppo = small_ppo()
+    rollout = ppo.collect()
+    assert rollout.observations.shape == (12, 1, 4, 64, 64) and rollout.actions.shape == (12, 1, 3)
+    ended = (rollout.terminated + rollout.truncated)[:, 0]
+    assert ended.tolist() == [0] * 5 + [1] + [0] * 5 + [1]  # each episode's last step, and no other
+    torch.testing.assert_close(rollout.next_values[:5], rollout.values[1:6])  # V(s') is the next row's V(s)
+    assert ppo.total_steps == 12 and ppo.metrics.series("episode_return")[0].tolist() == [6, 12]
+    low, high = ppo.envs.single_action_space.low, ppo.envs.single_action_space.high
+    assert (rollout.actions.numpy() >= low).all() and (rollout.actions.numpy() <= high).all()
+
+
+def test_the_next_rollout_drives_new_tracks_and_the_same_seed_the_same_ones():
+    first = small_ppo()
+    one = first.collect().observations
+    torch.testing.assert_close(small_ppo().collect().observations, one)  # (its seed sets torch's generator)
+    first = small_ppo()
+    first.collect()
+    assert not torch.equal(first.collect().observations[0], one[0])  # rollout 1's tracks are others
+
+
+def run(ppo, steps, tmp_path, name):
+    return ppo.run(steps, eval_every=12, eval_seeds=[7], eval_env=make_carracing(**SHORT),
+                   checkpoint_path=tmp_path / f"{name}.pt", snapshot_dir=tmp_path / f"{name}-snapshots")
+
+
+def test_a_run_evaluates_snapshots_and_resumes_exactly_from_its_checkpoint(tmp_path):
+    straight = small_ppo()
+    metrics = run(straight, 36, tmp_path, "straight")
+    steps, returns = metrics.series("eval_return")
+    assert steps.tolist() == [12, 24, 36] and metrics.series("eval_episodes")[1].tolist() == [1, 1, 1]
+    assert sorted(p.name for p in (tmp_path / "straight-snapshots").iterdir()) == ["step12.pt", "step24.pt",
+                                                                                 "step36.pt"]
+    assert len(metrics.series("clip_fraction")[0]) == 3 and straight.train_seconds > 0 < straight.eval_seconds
+    stopped = small_ppo()
+    run(stopped, 24, tmp_path, "stopped")
+    resumed = small_ppo(seed=7)  # whatever it was built with, the checkpoint decides
+    resumed.load_checkpoint(tmp_path / "stopped.pt")
+    run(resumed, 36, tmp_path, "stopped")
+    for mine, theirs in zip(resumed.networks.state_dict().values(), straight.networks.state_dict().values()):
+        torch.testing.assert_close(mine, theirs, rtol=0, atol=0)
+    assert resumed.metrics.history["episode_return"] == straight.metrics.history["episode_return"]
+    assert resumed.metrics.series("eval_return")[1].tolist() == returns.tolist()
+
+
+def tiny_ppo_entry():
+    return {"env_id": "CarRacing-v3", "env_maker": "carracing", "algorithm": "ppo", "weights": "tiny.pt",
+            "env_kwargs": {"action_repeat": 4, "stack_size": 4, **SHORT}, "network_class": "PixelActorCritic",
+            "policy_network": POLICY_NETWORK, "network": {"action_low": [-1.0, 0.0, 0.0],
+                                                          "action_high": [1.0, 1.0, 0.2], "stack_size": 4,
+                                                          "hidden": 32},
+            "hyperparameters": {"n_envs": 2, "epochs": 2, "minibatches": 2, "hidden": [32]},
+            "steps": 36, "eval_every": 12, "eval_episodes": 1, "eval_seed": 7, "keep": "best", "finalists": 2,
+            "validation_seeds": [8, 9], "seeds": [0], "command": "python -m rl_course.pretrained train tiny"}
+
+
+def test_a_ppo_entry_trains_resumes_and_ships_the_finalist_its_validation_chose(tmp_path, monkeypatch):
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
+    entry = tiny_ppo_entry()
+    training._train_ppo("tiny", dict(entry, steps=24), tmp_path / "run")  # a first session, stopped
+    arrays = training._train_ppo("tiny", entry, tmp_path / "run")
+    assert arrays["eval_steps"].tolist() == [12, 24, 36]
+    best_two = [int(step) for _, step in sorted(zip(-arrays["curves"][0], arrays["eval_steps"]))[:2]]
+    assert list(arrays["finalist_steps"]) == best_two and int(arrays["shipped_step"]) in best_two
+    shipped = int(arrays["shipped_step"])
+    snapshot = tmp_path / "run" / "tiny-seed0-snapshots" / f"step{shipped}.pt"
+    assert (tmp_path / "tiny.pt").read_bytes() == snapshot.read_bytes()
+    run = pretrained.Pretrained("tiny", entry, arrays)
+    replayed = evaluate(run.make_env(), run.policy(), [entry["eval_seed"]])  # the mode of the shipped policy
+    assert replayed.mean == pytest.approx(arrays["curves"][0][arrays["eval_steps"] == shipped][0], abs=1e-4)
+    assert arrays["clip_fraction"].shape == arrays["update_steps"].shape == (3,)
+    with pytest.raises(pretrained.EntryError, match="tiny: a PPO entry ships its best evaluation"):
+        training._train_ppo("tiny", dict(entry, keep="final"), tmp_path / "run")
