@@ -74,7 +74,8 @@ def small_networks(seed: int) -> tuple[nn.Module, nn.Module, torch.Tensor, torch
 
 
 def loss_inputs(seed: int) -> tuple:
-    """log pi(a|s) ``(16,)`` with gradient into the policy, returns ``(16,)``, baselines with gradient into the value."""
+    """log pi(a|s) ``(16,)`` with gradient into the policy, returns ``(16,)``, baselines with gradient into
+    the value."""
     policy, value, states, actions = small_networks(seed)
     log_probs = torch.log_softmax(policy(states), dim=1).gather(1, actions[:, None]).squeeze(1)
     returns = 10 + 5 * torch.randn(16, generator=torch.Generator().manual_seed(seed + 1))
@@ -114,7 +115,8 @@ def advantage_inputs(seed: int) -> tuple:
 
 
 def generalized_advantages(student, seed: int = 0) -> None:
-    """Check ``generalized_advantages(rewards, values, next_values, terminated, truncated, gamma, lam) -> (T, n_envs)``."""
+    """Check ``generalized_advantages(rewards, values, next_values, terminated, truncated, gamma, lam)``,
+    advantages ``(T, n_envs)``."""
     name = "generalized_advantages"
     inputs = advantage_inputs(seed)
     key = answer("policy_gradients.generalized_advantages", seed=seed)
@@ -142,7 +144,7 @@ def surrogate_inputs(seed: int) -> tuple:
 def clipped_surrogate_loss(student, seed: int = 0) -> None:
     """Check ``clipped_surrogate_loss(log_probs, old_log_probs, advantages, clip) -> scalar tensor``."""
     name = "clipped_surrogate_loss"
-    policy, log_probs, old_log_probs, advantages, clip = surrogate_inputs(seed)
+    _, log_probs, old_log_probs, advantages, clip = surrogate_inputs(seed)
     key = answer("policy_gradients.clipped_surrogate_loss", seed=seed)
     loss = run_student(student, log_probs, old_log_probs, advantages, clip)
     if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
