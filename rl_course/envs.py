@@ -101,26 +101,29 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ``action_repeat`` > 1 each action is applied that many times and the
     rewards are summed, which shortens the credit-assignment horizon. On the
     course's ``CarRacing`` (``rl_course.car_racing``) the frames inside a
-    repeat, which nobody sees, are not drawn.
+    repeat, which nobody sees, are not drawn. ``frame_size`` 84 gives the Atari networks' input (notebook 03's
+    Nature CNN).
     """
 
     DASHBOARD_ROWS = 12
     FRAME_SIZE = 64
 
-    def __init__(self, env: gym.Env, action_repeat: int = 1):
-        gym.utils.RecordConstructorArgs.__init__(self, action_repeat=action_repeat)
+    def __init__(self, env: gym.Env, action_repeat: int = 1, frame_size: int = FRAME_SIZE):
+        gym.utils.RecordConstructorArgs.__init__(self, action_repeat=action_repeat, frame_size=frame_size)
         gym.Wrapper.__init__(self, env)
         if env.observation_space.shape != (96, 96, 3):
             raise ValueError(f"CarRacingPreprocessing expects CarRacing's (96, 96, 3) frames, "
                              f"got {env.observation_space.shape}")
         if action_repeat < 1:
             raise ValueError(f"action_repeat must be at least 1, got {action_repeat}")
-        self.action_repeat = action_repeat
-        self.observation_space = gym.spaces.Box(0, 255, (self.FRAME_SIZE,) * 2, dtype=np.uint8)
+        if not 16 <= frame_size <= 96:
+            raise ValueError(f"frame_size is the side of the square frame, 16 to 96 pixels; got {frame_size}")
+        self.action_repeat, self.frame_size = action_repeat, frame_size
+        self.observation_space = gym.spaces.Box(0, 255, (frame_size,) * 2, dtype=np.uint8)
 
     def frame(self, rgb: np.ndarray) -> np.ndarray:
         gray = cv2.cvtColor(rgb[: -self.DASHBOARD_ROWS], cv2.COLOR_RGB2GRAY)
-        return cv2.resize(gray, (self.FRAME_SIZE,) * 2, interpolation=cv2.INTER_AREA)
+        return cv2.resize(gray, (self.frame_size,) * 2, interpolation=cv2.INTER_AREA)
 
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
@@ -170,7 +173,8 @@ class BrakeLimit(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
 
 def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: dict | None = None,
-                   max_brake: float | None = None, env_id: str = car_racing.ENV_ID, **make_kwargs) -> gym.Env:
+                   max_brake: float | None = None, env_id: str = car_racing.ENV_ID, frame_size: int = 64,
+                   **make_kwargs) -> gym.Env:
     """CarRacing-v3 as the TD3 lab's agent sees it: 64x64 grayscale frames without the dashboard, each
     action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 64, 64)`` uint8.
 
@@ -178,8 +182,12 @@ def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: d
     (per frame, under the action repeat); ``None`` keeps the task's own reward, for evaluation.
     ``max_brake``: ``BrakeLimit``'s cap on the brake; ``None`` keeps the full [0, 1].
     ``env_id``: the course's CarRacing (``rl_course.car_racing``), or gymnasium's own ``"CarRacing-v3"``,
-    which draws the same frames, slower.
+    which draws the same frames, slower. ``continuous=False`` (passed to ``gym.make``) gives CarRacing's
+    five discrete actions (nothing, left, right, gas, brake), for DQN; ``frame_size`` 84 the Nature CNN's frames.
     """
+    if max_brake is not None and make_kwargs.get("continuous") is False:
+        raise ValueError("max_brake caps a continuous brake; CarRacing's discrete actions brake at 0.8: "
+                         "drop max_brake with continuous=False")
     env = gym.make(env_id, **make_kwargs)
     if max_brake is not None:
         env = BrakeLimit(env, max_brake)
@@ -187,7 +195,7 @@ def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: d
         # imported here: notebook 05's lesson, which the wrappers of the earlier notebooks must not load
         from rl_course.lessons.td3_carracing import GrassPenalty
         env = GrassPenalty(env, **grass_penalty)
-    env = CarRacingPreprocessing(env, action_repeat=action_repeat)
+    env = CarRacingPreprocessing(env, action_repeat=action_repeat, frame_size=frame_size)
     return gym.wrappers.FrameStackObservation(env, stack_size)
 
 

@@ -59,6 +59,16 @@ def test_carracing_preprocessing_rejects_other_frames_and_repeats():
         CarRacingPreprocessing(gym.make("CartPole-v1"))
     with pytest.raises(ValueError, match="action_repeat must be at least 1"):
         CarRacingPreprocessing(gym.make("CarRacing-v3"), action_repeat=0)
+    with pytest.raises(ValueError, match="frame_size is the side of the square frame, 16 to 96 pixels; got 128"):
+        CarRacingPreprocessing(gym.make("CarRacing-v3"), frame_size=128)
+
+
+def test_carracing_for_dqn_has_five_discrete_actions_on_the_nature_cnn_s_frames():
+    env = make_carracing(continuous=False, frame_size=84)
+    assert env.action_space == gym.spaces.Discrete(5) and env.reset(seed=0)[0].shape == (4, 84, 84)
+    assert env.step(3)[0].shape == (4, 84, 84)  # gas
+    with pytest.raises(ValueError, match="drop max_brake with continuous=False"):
+        make_carracing(continuous=False, max_brake=0.2)
 
 
 def test_the_brake_limit_narrows_the_action_space_and_caps_the_brake():
