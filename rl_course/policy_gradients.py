@@ -296,17 +296,24 @@ class PPO:
     Each update computes the advantages once (``generalized_advantages``), then takes ``epochs`` passes
     of ``minibatches`` steps on clipped surrogate + ``value_coef`` * value error - ``entropy_coef`` *
     entropy, with the advantages of each minibatch normalised and the gradient's norm clipped.
+    The value is learnt on the rewards as :meth:`learnt_rewards` makes them: each clipped to
+    ``[-reward_clip, reward_clip]`` where given, then times ``reward_scale``, so that a task's returns of
+    hundreds do not swamp the policy's share of a shared encoder's gradient.
     """
 
     def __init__(self, envs: gym.vector.VectorEnv, seed: int, *, steps_per_rollout: int = 128, epochs: int = 4,
                  minibatches: int = 4, gamma: float = 0.99, lam: float = 0.95, clip: float = 0.2,
                  value_coef: float = 0.5, entropy_coef: float = 0.01, lr: float = 2.5e-4,
-                 max_grad_norm: float = 0.5, hidden: tuple[int, ...] = (64, 64)):
+                 max_grad_norm: float = 0.5, hidden: tuple[int, ...] = (64, 64), reward_scale: float = 1.0,
+                 reward_clip: float | None = None):
         torch.manual_seed(seed)
         self.envs, self.seed = envs, seed
         self.steps_per_rollout, self.epochs, self.minibatches = steps_per_rollout, epochs, minibatches
         self.gamma, self.lam, self.clip = gamma, lam, clip
         self.value_coef, self.entropy_coef, self.max_grad_norm = value_coef, entropy_coef, max_grad_norm
+        if reward_scale <= 0 or (reward_clip is not None and reward_clip <= 0):
+            raise ValueError(f"reward_scale and reward_clip are positive; got {reward_scale} and {reward_clip}")
+        self.reward_scale, self.reward_clip = reward_scale, reward_clip
         self.networks = ppo_networks(envs, hidden)
         self.optimizer = torch.optim.Adam(self.networks.parameters(), lr=lr, eps=1e-5)
         self.rng = np.random.default_rng(seed)
@@ -354,10 +361,16 @@ class PPO:
             self.episode_returns.append((self.total_steps, float(self._running[k])))
             self._running[k] = 0.0
 
+    def learnt_rewards(self, rewards: torch.Tensor) -> torch.Tensor:
+        """The rewards the value and the advantages are computed on: clipped where asked, then scaled."""
+        if self.reward_clip is not None:
+            rewards = rewards.clamp(-self.reward_clip, self.reward_clip)
+        return rewards * self.reward_scale
+
     def update(self, rollout: Rollout) -> dict[str, float]:
         """``epochs`` passes over the rollout in minibatches; the means of the losses, clip fraction and KL."""
-        advantages = generalized_advantages(rollout.rewards, rollout.values, rollout.next_values, rollout.terminated,
-                                            rollout.truncated, self.gamma, self.lam)
+        advantages = generalized_advantages(self.learnt_rewards(rollout.rewards), rollout.values, rollout.next_values,
+                                            rollout.terminated, rollout.truncated, self.gamma, self.lam)
         returns = advantages + rollout.values
         flat = lambda tensor: tensor.reshape(-1, *tensor.shape[2:])
         observations, actions = flat(rollout.observations), flat(rollout.actions)

@@ -89,3 +89,12 @@ def test_a_ppo_entry_trains_resumes_and_ships_the_finalist_its_validation_chose(
     assert arrays["clip_fraction"].shape == arrays["update_steps"].shape == (3,)
     with pytest.raises(pretrained.EntryError, match="tiny: a PPO entry ships its best evaluation"):
         training._train_ppo("tiny", dict(entry, keep="final"), tmp_path / "run")
+
+
+def test_the_value_learns_on_clipped_then_scaled_rewards_and_bad_settings_are_refused():
+    rewards = torch.tensor([[-100.0], [3.5], [-0.1]])
+    clipped = EpisodicPPO(carracing_envs(1, **SHORT), 0, first_track=0, reward_clip=1.0, reward_scale=0.1)
+    torch.testing.assert_close(clipped.learnt_rewards(rewards), torch.tensor([[-0.1], [0.1], [-0.01]]))
+    torch.testing.assert_close(small_ppo().learnt_rewards(rewards), rewards)  # neither: the task's rewards
+    with pytest.raises(ValueError, match=r"reward_scale and reward_clip are positive; got 0\.0 and None"):
+        EpisodicPPO(carracing_envs(1, **SHORT), 0, first_track=0, reward_scale=0.0)
