@@ -59,9 +59,9 @@ class EpisodicPPO(PPO):
         while live:
             states = torch.stack([observations[k] for k in live])
             with torch.no_grad():
-                distribution = self.networks.policy(states)
+                distribution, values = self.networks.policy_and_value(states)
                 actions = distribution.sample()
-                log_probs, values = distribution.log_prob(actions), self.networks.value(states)
+                log_probs = distribution.log_prob(actions)
             still_live = []
             for row, k in enumerate(live):
                 observation, reward, terminated, truncated, _ = envs[k].step(actions[row].numpy())

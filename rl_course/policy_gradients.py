@@ -208,6 +208,9 @@ class ActorCritic(nn.Module):
         self.policy = CategoricalPolicy(obs_dim, n_actions, hidden)
         self.value = ValueNetwork(obs_dim, hidden)
 
+    def policy_and_value(self, observations: torch.Tensor) -> tuple[torch.distributions.Categorical, torch.Tensor]:
+        return self.policy(observations), self.value(observations)
+
 
 class BoundedBeta:
     """A Beta distribution per action dimension, stretched onto ``[low, high]``: a policy on bounded actions.
@@ -254,12 +257,20 @@ class PixelActorCritic(nn.Module):
         self.register_buffer("action_high", torch.as_tensor(action_high, dtype=torch.float32))
 
     def policy(self, frames: torch.Tensor) -> BoundedBeta:
-        concentrations = F.softplus(self.policy_head(self.encoder(frames_to_unit_range(frames)))) + 1
-        alpha, beta = concentrations.split(self.action_dim, dim=-1)
-        return BoundedBeta(alpha, beta, self.action_low, self.action_high)
+        return self._beta(self.policy_head(self.encoder(frames_to_unit_range(frames))))
 
     def value(self, frames: torch.Tensor) -> torch.Tensor:
         return self.value_head(self.encoder(frames_to_unit_range(frames))).squeeze(1)
+
+    def policy_and_value(self, frames: torch.Tensor) -> tuple[BoundedBeta, torch.Tensor]:
+        """Both heads on one pass of the encoder, as a learning step and acting need them."""
+        features = self.encoder(frames_to_unit_range(frames))
+        return self._beta(self.policy_head(features)), self.value_head(features).squeeze(1)
+
+    def _beta(self, head: torch.Tensor) -> BoundedBeta:
+        concentrations = F.softplus(head) + 1
+        alpha, beta = concentrations.split(self.action_dim, dim=-1)
+        return BoundedBeta(alpha, beta, self.action_low, self.action_high)
 
 
 def ppo_networks(envs: gym.vector.VectorEnv, hidden: tuple[int, ...] = (64, 64)) -> nn.Module:
@@ -334,9 +345,8 @@ class PPO:
         rows = {name: [] for name in Rollout.__dataclass_fields__}
         for _ in range(self.steps_per_rollout):
             with torch.no_grad():
-                distribution = self.networks.policy(self.observation)
+                distribution, values = self.networks.policy_and_value(self.observation)
                 actions = distribution.sample()
-                values = self.networks.value(self.observation)
             observation, rewards, terminated, truncated, info = self.envs.step(actions.numpy())
             following = torch.as_tensor(observation)
             last = following.clone()  # the next state of this step: the final one where an episode ended
@@ -381,12 +391,12 @@ class PPO:
         for _ in range(self.epochs):
             for rows in np.array_split(self.rng.permutation(size), self.minibatches):
                 rows = torch.as_tensor(rows)
-                distribution = self.networks.policy(observations[rows])
+                distribution, values = self.networks.policy_and_value(observations[rows])
                 log_probs = distribution.log_prob(actions[rows])
                 batch_advantages = advantages[rows]
                 batch_advantages = (batch_advantages - batch_advantages.mean()) / (batch_advantages.std() + 1e-8)
                 policy_loss = clipped_surrogate_loss(log_probs, old_log_probs[rows], batch_advantages, self.clip)
-                value_loss = F.mse_loss(self.networks.value(observations[rows]), returns[rows])
+                value_loss = F.mse_loss(values, returns[rows])
                 entropy = distribution.entropy().mean()
                 loss = policy_loss + self.value_coef * value_loss - self.entropy_coef * entropy
                 self.optimizer.zero_grad()
