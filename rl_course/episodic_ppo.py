@@ -38,10 +38,13 @@ class EpisodicPPO(PPO):
     last step is terminated or truncated, where ``generalized_advantages`` ends the sum. ``envs`` is a
     ``SyncVectorEnv`` whose autoreset is not used: its environments are stepped one by one, their
     networks' passes batched. ``metrics`` logs each episode's return, each update's figures and the evaluations.
+    With ``anneal_lr``, :meth:`run` lowers the learning rate linearly from ``lr`` to 0 over its steps, as the
+    PPO paper's Atari runs do: late updates, on a policy that already drives, move it less.
     """
 
-    def __init__(self, envs: gym.vector.SyncVectorEnv, seed: int, first_track: int, **settings):
-        self.first_track, self.rollouts = first_track, 0
+    def __init__(self, envs: gym.vector.SyncVectorEnv, seed: int, first_track: int, anneal_lr: bool = False,
+                 **settings):
+        self.first_track, self.rollouts, self.anneal_lr = first_track, 0, anneal_lr
         self.metrics = MetricsLog()
         self.train_seconds = self.eval_seconds = 0.0
         super().__init__(envs, seed, **settings)
@@ -93,6 +96,9 @@ class EpisodicPPO(PPO):
         its weights saved in ``snapshot_dir`` as ``step{N}.pt``; a checkpoint after every rollout."""
         while self.total_steps < total_steps:
             started, before = time.perf_counter(), self.total_steps
+            if self.anneal_lr:
+                for group in self.optimizer.param_groups:
+                    group["lr"] = self.lr * (1 - self.total_steps / total_steps)
             figures = self.update(self.collect())
             self.metrics.log(self.total_steps, **figures)
             self.train_seconds += time.perf_counter() - started

@@ -326,6 +326,7 @@ class PPO:
             raise ValueError(f"reward_scale and reward_clip are positive; got {reward_scale} and {reward_clip}")
         self.reward_scale, self.reward_clip = reward_scale, reward_clip
         self.networks = ppo_networks(envs, hidden)
+        self.lr = lr
         self.optimizer = torch.optim.Adam(self.networks.parameters(), lr=lr, eps=1e-5)
         self.rng = np.random.default_rng(seed)
         self.total_steps = 0

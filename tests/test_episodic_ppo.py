@@ -98,3 +98,11 @@ def test_the_value_learns_on_clipped_then_scaled_rewards_and_bad_settings_are_re
     torch.testing.assert_close(small_ppo().learnt_rewards(rewards), rewards)  # neither: the task's rewards
     with pytest.raises(ValueError, match=r"reward_scale and reward_clip are positive; got 0\.0 and None"):
         EpisodicPPO(carracing_envs(1, **SHORT), 0, first_track=0, reward_scale=0.0)
+
+
+def test_anneal_lr_lowers_the_learning_rate_linearly_to_zero_over_the_run(tmp_path):
+    ppo = EpisodicPPO(carracing_envs(2, **SHORT), 0, first_track=500, epochs=1, minibatches=1, hidden=(32,),
+                      lr=3e-4, anneal_lr=True)
+    run(ppo, 36, tmp_path, "annealed")
+    assert ppo.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4 * (1 - 24 / 36))  # the last update's
+    assert small_ppo().anneal_lr is False
