@@ -56,15 +56,15 @@ def run_name(switches: dict) -> str:
     return ",".join(f"{key}={value}" for key, value in sorted(switches.items())) or "default"
 
 
-def runs_of(studies: dict) -> dict[str, dict]:
-    """The distinct runs of the studies, by :func:`run_name`; unknown switches are refused."""
+def runs_of(studies: dict, known: tuple[str, ...] = SWITCHES) -> dict[str, dict]:
+    """The distinct runs of the studies, by :func:`run_name`; switches not ``known`` are refused."""
     runs = {}
     for study, variants in studies.items():
         for variant, switches in variants.items():
-            unknown = sorted(set(switches) - set(SWITCHES))
+            unknown = sorted(set(switches) - set(known))
             if unknown:
                 raise pretrained.EntryError(f"ablation {study!r} / {variant!r}: unknown switches {unknown}; "
-                                 f"the switches are {', '.join(SWITCHES)}")
+                                 f"the switches are {', '.join(known)}")
             runs[run_name(switches)] = switches
     return runs
 
@@ -153,7 +153,8 @@ def load_ablations(name: str, block_name: str = "ablations") -> dict[tuple[str, 
         seeds, names = tuple(data["seeds"].tolist()), data["diagnostic_names"].tolist()
         runs = {run: Variant(seeds,
                              {metric: [(data[f"{metric}_steps_{r}_{k}"], data[f"{metric}_{r}_{k}"])
-                                       for k in range(len(seeds))] for metric in LOGGED},
+                                       for k in range(len(seeds))] for metric in LOGGED
+                              if f"{metric}_0_0" in data},  # a PPO entry's pilots log no critic loss
                              {diagnostic: data["diagnostics"][r, :, d] for d, diagnostic in enumerate(names)},
                              data["seconds"][r])
                 for r, run in enumerate(data["runs"].tolist())}

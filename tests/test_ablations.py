@@ -159,5 +159,6 @@ def test_pilots_keep_their_recipe_s_noise_schedule_change_the_recipe_and_end_wit
     # the noise is set at each episode's start: the second episode (step 200) explores with 0.05 early, 0.1 today
     for recipe in ("early decay", "batch 8"):
         assert not np.array_equal(runs["recipe", recipe].curves["eval_return"][0][1], today), recipe
-    with pytest.raises(pretrained.EntryError, match="tiny: ablations need a td3 entry with an 'ablations' block"):
+    refusal = r"tiny: ablations need a td3 entry \(or, for pilots, a ppo entry\) with an 'ablations' block"
+    with pytest.raises(pretrained.EntryError, match=refusal):
         instructor_ablations.ablate("tiny", tmp_path / "runs")

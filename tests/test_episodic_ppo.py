@@ -1,12 +1,16 @@
 """rl_course.episodic_ppo: PPO on whole seeded episodes, the scheme a long CarRacing run resumes by."""
 
+import numpy as np
 import pytest
 import torch
 
 from rl_course import pretrained
+from rl_course.ablations import load_ablations
+from rl_course.car_racing import DRIVE_FIGURES, drive_statistics
 from rl_course.envs import make_carracing
 from rl_course.episodic_ppo import POLICY_NETWORK, EpisodicPPO, carracing_envs
 from rl_course.evaluation import evaluate
+from rl_course.instructor import ablations as ablations_tool
 from rl_course.instructor import training
 
 SHORT = {"max_brake": 0.2, "max_episode_steps": 4 * 6}  # six agent steps an episode
@@ -74,7 +78,7 @@ def tiny_ppo_entry():
 
 def test_a_ppo_entry_trains_resumes_and_ships_the_finalist_its_validation_chose(tmp_path, monkeypatch):
     monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
-    entry = tiny_ppo_entry()
+    entry = dict(tiny_ppo_entry(), final_weights="tiny-final.pt")
     training._train_ppo("tiny", dict(entry, steps=24), tmp_path / "run")  # a first session, stopped
     arrays = training._train_ppo("tiny", entry, tmp_path / "run")
     assert arrays["eval_steps"].tolist() == [12, 24, 36]
@@ -83,6 +87,7 @@ def test_a_ppo_entry_trains_resumes_and_ships_the_finalist_its_validation_chose(
     shipped = int(arrays["shipped_step"])
     snapshot = tmp_path / "run" / "tiny-seed0-snapshots" / f"step{shipped}.pt"
     assert (tmp_path / "tiny.pt").read_bytes() == snapshot.read_bytes()
+    assert (tmp_path / "tiny-final.pt").read_bytes() == (snapshot.parent / "step36.pt").read_bytes()
     run = pretrained.Pretrained("tiny", entry, arrays)
     replayed = evaluate(run.make_env(), run.policy(), [entry["eval_seed"]])  # the mode of the shipped policy
     assert replayed.mean == pytest.approx(arrays["curves"][0][arrays["eval_steps"] == shipped][0], abs=1e-4)
@@ -106,3 +111,38 @@ def test_anneal_lr_lowers_the_learning_rate_linearly_to_zero_over_the_run(tmp_pa
     run(ppo, 36, tmp_path, "annealed")
     assert ppo.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4 * (1 - 24 / 36))  # the last update's
     assert small_ppo().anneal_lr is False
+
+
+def test_drive_statistics_measure_what_a_return_hides():
+    env = make_carracing(**SHORT)
+    rows = drive_statistics(lambda observation: np.array([0.0, 1.0, 0.0], dtype=np.float32), env, [3, 4])
+    assert rows.shape == (2, len(DRIVE_FIGURES))
+    replayed = evaluate(env, lambda observation: np.array([0.0, 1.0, 0.0], dtype=np.float32), [3, 4])
+    np.testing.assert_allclose(rows[:, 0], replayed.returns)  # the task's return, as evaluate sums it
+    assert (rows[:, 1] > 0).all() and (rows[:, 2] == 0).all() and ((rows[:, 3] > 0) & (rows[:, 3] < 1)).all()
+    braking = drive_statistics(lambda observation: np.array([0.0, 0.0, 0.9], dtype=np.float32), env, [3])
+    assert braking[0, 2] == pytest.approx(0.2)  # the brake as the wheels got it: under the cap
+
+
+def test_a_ppo_entry_s_pilots_train_their_switches_and_test_on_tracks_of_their_own(tmp_path, monkeypatch):
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
+    entry = dict(tiny_ppo_entry(), pilots={
+        "studies": {"reward": {"base": {}, "clipped": {"reward_clip": 1.0}},
+                    "length": {"base": {}, "longer": {"max_episode_steps": 4 * 8}}},
+        "steps": 24, "eval_every": 12, "eval_episodes": 1, "test_episodes": 2, "test_seed": 40, "seeds": [0],
+        "recipe": {"lr": 1e-3}, "file": "tiny-pilots.npz", "command": "python -m rl_course.pretrained ablate tiny"})
+    monkeypatch.setattr(pretrained, "registry", lambda: {"tiny": entry})
+    monkeypatch.setattr(training, "update_entry", lambda name, change: change(entry) or entry)
+    block = ablations_tool.ablate("tiny", tmp_path / "runs", block_name="pilots")
+    assert block["hardware"].endswith("1 run(s) at a time")
+    pilots = load_ablations("tiny", "pilots")
+    assert set(pilots) == {("reward", "base"), ("reward", "clipped"), ("length", "base"), ("length", "longer")}
+    assert pilots["reward", "base"] is pilots["length", "base"]  # one run
+    base, longer = pilots["reward", "base"], pilots["length", "longer"]
+    assert base.curves["eval_return"][0][0].tolist() == [12, 24] and "critic_loss1" not in base.curves
+    assert set(base.measured) == {f"test_{figure}" for figure in DRIVE_FIGURES}
+    assert longer.curves["episode_return"][0][0].tolist()[0] == 8  # its training episodes are 8 agent steps
+    assert base.curves["episode_return"][0][0].tolist()[0] == 6
+    with pytest.raises(pretrained.EntryError, match=r"unknown switches \['twin_q'\]"):
+        entry["pilots"]["studies"]["reward"]["clipped"] = {"twin_q": False}
+        ablations_tool.ablate("tiny", tmp_path / "runs", block_name="pilots")

@@ -1,4 +1,4 @@
-"""Training a TD3 entry's ablations (or pilots) at their budget, a few seeds each, resumable, side by side.
+"""Training an entry's ablations (TD3) or pilots (TD3, PPO) at their budget, a few seeds each, resumable, side by side.
 
     python -m rl_course.pretrained ablate carracing-td3 [--block pilots] [--jobs 2] [--checkpoint-dir runs/pretrained]
 
@@ -54,24 +54,62 @@ def train_run(entry: dict, block_name: str, switches: dict, seed: int,
     return {metric: metrics.series(metric) for metric in ablations.LOGGED}, measured, seconds
 
 
+PPO_ENV_SWITCHES = ("max_episode_steps",)  # a PPO pilot's switches of its training tracks; the others are settings
+PPO_LOGGED = ("eval_return", "episode_return")
+
+
+def train_ppo_run(entry: dict, block_name: str, switches: dict, seed: int,
+                  checkpoint: Path) -> tuple[dict, dict, float]:
+    """One PPO pilot, one seed: its series ``eval_return`` and ``episode_return``, its test's
+    :data:`rl_course.car_racing.DRIVE_FIGURES` averaged over the block's test tracks, and its seconds."""
+    from rl_course.car_racing import DRIVE_FIGURES, drive_statistics
+    from rl_course.episodic_ppo import build_ppo_agent  # notebook 07's, which the TD3 blocks need not load
+    budget = entry[block_name]
+    h = {**entry["hyperparameters"], **budget.get("recipe", {}),
+         **{key: value for key, value in switches.items() if key not in PPO_ENV_SWITCHES}}
+    train_env = {**entry.get("train_env_kwargs", {}), **{key: switches[key] for key in PPO_ENV_SWITCHES
+                                                         if key in switches}}
+    agent = build_ppo_agent(dict(entry, hyperparameters=h, train_env_kwargs=train_env), seed)
+    if checkpoint.exists():
+        agent.load_checkpoint(checkpoint)
+    eval_env, eval_seed = pretrained.make_env(entry), entry["eval_seed"]
+    metrics = agent.run(budget["steps"], eval_every=budget["eval_every"], eval_env=eval_env,
+                        eval_seeds=range(eval_seed, eval_seed + budget["eval_episodes"]), checkpoint_path=checkpoint)
+    started = time.perf_counter()  # the test, on tracks apart from the evaluations', with the task's own length
+    drives = drive_statistics(agent.policy(), eval_env, range(budget["test_seed"],
+                                                               budget["test_seed"] + budget["test_episodes"]))
+    seconds = agent.train_seconds + agent.eval_seconds + time.perf_counter() - started
+    measured = {f"test_{figure}": float(value) for figure, value in zip(DRIVE_FIGURES, drives.mean(axis=0))}
+    return {metric: metrics.series(metric) for metric in PPO_LOGGED}, measured, seconds
+
+
 def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1, block_name: str = "ablations") -> dict:
     """Train entry ``name``'s ablations (or its pilots, ``block_name="pilots"``), write their curves and
-    measurements file, and the block's wall time and hardware."""
+    measurements file, and the block's wall time and hardware. A TD3 entry has both blocks; a PPO entry
+    has pilots, whose switches are its settings and ``max_episode_steps`` (its training's tracks)."""
     entry = pretrained.entry_of(name)
     if block_name not in ablations.BLOCKS:
         raise ValueError(f"the blocks of runs are {', '.join(ablations.BLOCKS)}; got {block_name!r}")
-    if entry["algorithm"] != "td3" or block_name not in entry:
-        raise pretrained.EntryError(f"{name}: {block_name} need a td3 entry with an {block_name!r} block")
+    ppo = entry["algorithm"] == "ppo" and block_name == "pilots"
+    if not (entry["algorithm"] == "td3" or ppo) or block_name not in entry:
+        raise pretrained.EntryError(f"{name}: {block_name} need a td3 entry (or, for pilots, a ppo entry) with an "
+                                    f"{block_name!r} block")
     if jobs < 1:
         raise ValueError(f"jobs is how many runs train at once, at least 1; got {jobs}")
     block = entry[block_name]
-    runs = ablations.runs_of(block["studies"])
+    known = (*entry["hyperparameters"], *PPO_ENV_SWITCHES, "reward_clip") if ppo else ablations.SWITCHES
+    runs = ablations.runs_of(block["studies"], known)
     seeds = block.get("seeds", entry["seeds"][:1])
-    finished = train_runs(name, entry, block_name, runs, seeds, Path(checkpoint_dir), jobs)
-    if len({tuple(series["eval_return"][0]) for series, *_ in finished.values()}) > 1:
+    finished = train_runs(name, entry, block_name, runs, seeds, Path(checkpoint_dir), jobs,
+                          train_ppo_run if ppo else train_run)
+    # (a PPO run evaluates after whole rollouts, whose lengths differ from run to run)
+    if not ppo and len({tuple(series["eval_return"][0]) for series, *_ in finished.values()}) > 1:
         raise pretrained.EntryError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
                          "were some checkpointed under another budget? Move them away and rerun")
-    measured = (*ablations.DIAGNOSTICS, ablations.TESTED) if "test_episodes" in block else ablations.DIAGNOSTICS
+    if ppo:
+        measured = tuple(next(iter(finished.values()))[1])
+    else:
+        measured = (*ablations.DIAGNOSTICS, ablations.TESTED) if "test_episodes" in block else ablations.DIAGNOSTICS
     arrays = {"runs": np.array(list(runs)), "seeds": np.array(seeds), "diagnostic_names": np.array(measured),
               "seconds": np.array([[finished[run, seed][2] for seed in seeds] for run in runs]),
               "diagnostics": np.array([[[finished[run, seed][1][d] for d in measured] for seed in seeds]
@@ -88,9 +126,9 @@ def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1, block_name: str
 
 
 def train_runs(name: str, entry: dict, block_name: str, runs: dict[str, dict], seeds: list[int],
-               checkpoint_dir: Path, jobs: int) -> dict:
-    """``(run, seed) -> (series, measured, seconds)`` of :func:`train_run`, ``jobs`` runs at a time, a line
-    printed as each ends."""
+               checkpoint_dir: Path, jobs: int, trainer=train_run) -> dict:
+    """``(run, seed) -> (series, measured, seconds)`` of ``trainer`` (:func:`train_run` or
+    :func:`train_ppo_run`), ``jobs`` runs at a time, a line printed as each ends."""
     checkpoint_dir.mkdir(parents=True, exist_ok=True)
     threads = entry.get("torch_threads", 1)
     torch.set_num_threads(threads)  # what the hardware line reports: each run's threads
@@ -98,7 +136,7 @@ def train_runs(name: str, entry: dict, block_name: str, runs: dict[str, dict], s
     # spawned, not forked: each process starts its own torch, on the entry's threads as its own run
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
                              initializer=torch.set_num_threads, initargs=(threads,)) as pool:
-        futures = {pool.submit(train_run, entry, block_name, switches, seed,
+        futures = {pool.submit(trainer, entry, block_name, switches, seed,
                                checkpoint_dir / f"{name}-{block_name}-{run}-seed{seed}.pt"): (run, seed)
                    for seed in seeds for run, switches in runs.items()}
         for future in as_completed(futures):  # the full budget's runs end minutes apart

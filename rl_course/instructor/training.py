@@ -127,6 +127,8 @@ def _train_ppo(name: str, entry: dict, checkpoint_dir: Path | None) -> dict:
     choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
     ship_snapshot(snapshots / f"step{choice['shipped_step']}.pt", entry["weights"])
     eval_steps, returns = metrics.series("eval_return")
+    if "final_weights" in entry:  # the last evaluation's weights too, to compare with the chosen ones
+        ship_snapshot(snapshots / f"step{int(eval_steps[-1])}.pt", entry["final_weights"])
     arrays = {"curves": returns[None].astype(np.float32), "eval_steps": eval_steps,
               "train_seconds": np.array([agent.train_seconds]), "eval_seconds": np.array([agent.eval_seconds]),
               **choice}
