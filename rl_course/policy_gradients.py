@@ -219,6 +219,9 @@ class BoundedBeta:
     does not see; a Beta lives on the interval (Chou et al. 2017). ``alpha``, ``beta``: ``(batch, action_dim)``,
     both above 1, so the density is 0 at the bounds and has one peak, its ``mode``. Log-probabilities and
     entropies are summed over the dimensions: ``(batch,)``.
+
+    A greedy drive takes the ``mean``, not the mode: as alpha or beta nears 1 the peak slides to a bound
+    (steering at full lock) while the actions the policy samples, and learnt from, stay spread around the mean.
     """
 
     EDGE = 1e-6  # an action on a bound has zero density; it is read just inside
@@ -241,6 +244,15 @@ class BoundedBeta:
     def mode(self) -> torch.Tensor:
         alpha, beta = self.unit.concentration1, self.unit.concentration0
         return self.low + self.width * (alpha - 1) / (alpha + beta - 2)
+
+    @property
+    def mean(self) -> torch.Tensor:
+        return self.low + self.width * self.unit.mean
+
+
+def greedy_action(distribution) -> torch.Tensor:
+    """The action of a greedy drive: a categorical policy's most likely action, a ``BoundedBeta``'s mean."""
+    return distribution.mean if isinstance(distribution, BoundedBeta) else distribution.mode
 
 
 class PixelActorCritic(nn.Module):
@@ -422,12 +434,12 @@ class PPO:
         return log
 
     def policy(self):
-        """The greedy policy for one environment: ``observation -> action``, the distribution's mode."""
+        """The greedy policy for one environment: ``observation -> action``, by :func:`greedy_action`."""
         discrete = isinstance(self.envs.single_action_space, gym.spaces.Discrete)
 
         def act(observation):
             with torch.no_grad():
-                action = self.networks.policy(torch.as_tensor(observation).unsqueeze(0)).mode[0]
+                action = greedy_action(self.networks.policy(torch.as_tensor(observation).unsqueeze(0)))[0]
             return int(action) if discrete else action.numpy()
         return act
 

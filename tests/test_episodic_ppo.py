@@ -12,6 +12,7 @@ from rl_course.episodic_ppo import POLICY_NETWORK, EpisodicPPO, carracing_envs
 from rl_course.evaluation import evaluate
 from rl_course.instructor import ablations as ablations_tool
 from rl_course.instructor import training
+from rl_course.policy_gradients import BoundedBeta, greedy_action
 
 SHORT = {"max_brake": 0.2, "max_episode_steps": 4 * 6}  # six agent steps an episode
 
@@ -89,7 +90,7 @@ def test_a_ppo_entry_trains_resumes_and_ships_the_finalist_its_validation_chose(
     assert (tmp_path / "tiny.pt").read_bytes() == snapshot.read_bytes()
     assert (tmp_path / "tiny-final.pt").read_bytes() == (snapshot.parent / "step36.pt").read_bytes()
     run = pretrained.Pretrained("tiny", entry, arrays)
-    replayed = evaluate(run.make_env(), run.policy(), [entry["eval_seed"]])  # the mode of the shipped policy
+    replayed = evaluate(run.make_env(), run.policy(), [entry["eval_seed"]])  # the shipped policy's greedy drive
     assert replayed.mean == pytest.approx(arrays["curves"][0][arrays["eval_steps"] == shipped][0], abs=1e-4)
     assert arrays["clip_fraction"].shape == arrays["update_steps"].shape == (3,)
     with pytest.raises(pretrained.EntryError, match="tiny: a PPO entry ships its best evaluation"):
@@ -146,3 +147,19 @@ def test_a_ppo_entry_s_pilots_train_their_switches_and_test_on_tracks_of_their_o
     with pytest.raises(pretrained.EntryError, match=r"unknown switches \['twin_q'\]"):
         entry["pilots"]["studies"]["reward"]["clipped"] = {"twin_q": False}
         ablations_tool.ablate("tiny", tmp_path / "runs", block_name="pilots")
+
+
+def test_a_bounded_beta_stays_in_its_box_and_drives_greedily_by_its_mean():
+    low, high = torch.tensor([-1.0, 0.0]), torch.tensor([1.0, 0.2])
+    beta = BoundedBeta(torch.tensor([[1.01, 3.0]]), torch.tensor([[4.0, 3.0]]), low, high)
+    samples = torch.stack([beta.sample() for _ in range(200)])
+    assert ((samples >= low) & (samples <= high)).all()
+    torch.testing.assert_close(beta.mode, torch.tensor([[-1.0 + 2 * 0.01 / 3.01, 0.1]]))  # near the bound
+    torch.testing.assert_close(beta.mean, torch.tensor([[-1.0 + 2 * 1.01 / 5.01, 0.1]]))
+    torch.testing.assert_close(greedy_action(beta), beta.mean)
+    categorical = torch.distributions.Categorical(probs=torch.tensor([[0.2, 0.5, 0.3]]))
+    assert greedy_action(categorical).tolist() == [1]
+    width = high - low  # the density of the stretched Beta integrates the unit one over the box
+    unit = torch.distributions.Beta(torch.tensor([1.01, 3.0]), torch.tensor([4.0, 3.0]))
+    torch.testing.assert_close(beta.log_prob(torch.tensor([[0.0, 0.05]])),
+                               (unit.log_prob(torch.tensor([0.5, 0.25])) - torch.log(width)).sum().reshape(1))

@@ -105,16 +105,18 @@ def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
 
 
 def network_policy(entry: dict, network: torch.nn.Module):
-    """``observation -> action``: the actor of a DDPG or TD3 entry, the mode of a PPO entry's policy, greedy on a
-    DQN entry's Q-network."""
+    """``observation -> action``: the actor of a DDPG or TD3 entry, a PPO entry's policy driven greedily (the
+    mean of its Beta, :func:`rl_course.policy_gradients.greedy_action`), greedy on a DQN entry's Q-network."""
     if entry["algorithm"] in ("ddpg", "td3"):
         from rl_course.lessons.ddpg import deterministic_policy  # notebook 04's lesson, for its entries and later ones
         return deterministic_policy(network)
     if entry["algorithm"] == "ppo":
-        def most_likely(observation):
+        from rl_course.policy_gradients import greedy_action  # notebook 07's, which the earlier entries need not load
+
+        def greedy_drive(observation):
             with torch.no_grad():
-                return network.policy(torch.as_tensor(observation).unsqueeze(0)).mode[0].numpy()
-        return most_likely
+                return greedy_action(network.policy(torch.as_tensor(observation).unsqueeze(0)))[0].numpy()
+        return greedy_drive
 
     def greedy(observation):
         with torch.no_grad():
