@@ -23,6 +23,8 @@ DEEP_ENTRIES = {
     "pong-dqn": (5, 15.0),  # games won by a wide margin; recorded: 20.4, all won
     "bipedal-td3": (10, 250.0),  # a fall costs about 100 of a walk's 325: two falls in ten still pass
     "carracing-td3": (10, 400.0),  # recorded: 685.5 ± 183.6, a mean's standard error of 58
+    "carracing-ppo": (10, 600.0),  # recorded: 831.5 ± 68.1, a mean's standard error of 21.5
+    "carracing-dqn": (10, 400.0),  # recorded: 665.7 ± 239.8, a mean's standard error of 76
 }
 
 

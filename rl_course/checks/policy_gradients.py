@@ -82,18 +82,22 @@ def loss_inputs(seed: int) -> tuple:
     return policy, value, log_probs, returns, value(states).squeeze(1)
 
 
-def policy_gradient_loss(student, seed: int = 0) -> None:
-    """Check ``policy_gradient_loss(log_probs, returns, baselines) -> scalar tensor``."""
-    name = "policy_gradient_loss"
-    policy, value, log_probs, returns, baselines = loss_inputs(seed)
-    key = answer("policy_gradients.policy_gradient_loss", seed=seed)
-    loss = run_student(student, log_probs, returns, baselines)
+def backward_of_loss(name: str, loss, key: dict) -> None:
+    """A policy loss as the answer key expects it, a scalar tensor with gradient; then its backward pass."""
     if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
         raise AssertionError(f"{name}: return the loss as a scalar tensor (the mean over the batch)")
     expect(loss.item(), key["expected"], what=name, atol=1e-5, mistakes=key["mistakes"])
     if not loss.requires_grad:
         raise AssertionError(f"{name}: no gradient reaches the policy; keep log_probs as they come, with gradient")
     loss.backward()
+
+
+def policy_gradient_loss(student, seed: int = 0) -> None:
+    """Check ``policy_gradient_loss(log_probs, returns, baselines) -> scalar tensor``."""
+    name = "policy_gradient_loss"
+    policy, value, log_probs, returns, baselines = loss_inputs(seed)
+    key = answer("policy_gradients.policy_gradient_loss", seed=seed)
+    backward_of_loss(name, run_student(student, log_probs, returns, baselines), key)
     if any(p.grad is not None and p.grad.any() for p in value.parameters()):
         raise AssertionError(f"{name}: the loss sends gradient into the baseline's network; detach the baseline "
                              "(baselines.detach()): it centres the returns, and learns by its own regression")
@@ -146,13 +150,7 @@ def clipped_surrogate_loss(student, seed: int = 0) -> None:
     name = "clipped_surrogate_loss"
     _, log_probs, old_log_probs, advantages, clip = surrogate_inputs(seed)
     key = answer("policy_gradients.clipped_surrogate_loss", seed=seed)
-    loss = run_student(student, log_probs, old_log_probs, advantages, clip)
-    if not isinstance(loss, torch.Tensor) or loss.dim() != 0:
-        raise AssertionError(f"{name}: return the loss as a scalar tensor (the mean over the batch)")
-    expect(loss.item(), key["expected"], what=name, atol=1e-5, mistakes=key["mistakes"])
-    if not loss.requires_grad:
-        raise AssertionError(f"{name}: no gradient reaches the policy; keep log_probs as they come, with gradient")
-    loss.backward()
+    backward_of_loss(name, run_student(student, log_probs, old_log_probs, advantages, clip), key)
     if old_log_probs.grad is not None and old_log_probs.grad.any():
         raise AssertionError(f"{name}: gradient flows into the old policy's log-probabilities; they are data: "
                              "old_log_probs.detach()")
