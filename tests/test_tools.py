@@ -228,7 +228,10 @@ def test_every_registry_entry_loads_and_says_how_it_was_made():
         else:  # one point per evaluation, every eval_every steps up to the last (a resumed run may start later)
             eval_steps = shipped.arrays["eval_steps"]
             assert shipped.curves.shape == (len(entry["seeds"]), len(eval_steps))
-            assert (eval_steps % entry["eval_every"] == 0).all() and eval_steps[-1] == entry["steps"]
+            if entry["algorithm"] == "ppo":  # at the first whole rollout past each multiple, and at the run's end
+                assert (np.diff(eval_steps // entry["eval_every"]) == 1).all() and eval_steps[-1] >= entry["steps"]
+            else:
+                assert (eval_steps % entry["eval_every"] == 0).all() and eval_steps[-1] == entry["steps"]
         assert entry["wall_time_s"] > 0 and entry["hardware"]
         env = shipped.make_env()
         assert env.action_space.contains(shipped.policy()(env.reset(seed=0)[0]))
@@ -402,7 +405,8 @@ def test_ablating_an_entry_without_ablations_is_one_line(capsys):
     with pytest.raises(SystemExit) as exit:
         pretrained_command.main(["ablate", "cartpole-dqn"])
     err = capsys.readouterr().err
-    assert exit.value.code == 2 and err == "error: cartpole-dqn: ablations need a td3 entry with an 'ablations' block\n"
+    assert exit.value.code == 2 and err == ("error: cartpole-dqn: ablations need a td3 entry (or, for pilots, a ppo "
+                                            "entry) with an 'ablations' block\n")
 
 
 def test_show_tells_how_an_entry_was_made_and_refuses_an_unknown_one(capsys):
