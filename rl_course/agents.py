@@ -1,15 +1,19 @@
-"""Agents: the training loop, evaluation, logging and checkpoints, written once.
+"""Agents: the one training machinery every algorithm's run goes through, and the shapes of the agents built on it.
 
-A notebook subclasses a base agent and overrides only the algorithm:
+An algorithm brings its experience and its learning; :class:`Agent` brings the rest. ``Agent.train`` runs
+the loop: it calls the algorithm's :meth:`Agent.advance` (one environment step and, when due, one learning
+step for an agent with a replay memory; one rollout and its update for PPO) until the run has its steps,
+and around it keeps the clock, evaluates on a schedule, saves snapshots, logs the metrics and writes
+checkpoints that refuse a changed hyperparameter and roll back a half-read file (:class:`TrainingRun`).
+
+A notebook subclasses a base agent with a replay memory (:class:`ReplayAgent`) and overrides only the algorithm:
 
     decide_agent_actions(observation, exploring) -> action   the observation as a tensor on the agent's device
     update_behavior_network() -> {"loss": ...}      one gradient step from the replay buffer
     update_target_network()                         how the target networks follow (optional)
 
-``Agent.train`` then acts, stores transitions, learns, evaluates, logs and
-checkpoints. Episode ``i`` of training is reset with seed ``seed + i`` and
-checkpoints are written at episode ends, so a resumed run continues exactly
-as the uninterrupted one would have.
+Episode ``i`` of its training is reset with seed ``seed + i`` and checkpoints are written at episode ends,
+so a resumed run continues exactly as the uninterrupted one would have.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ from rl_course.network_blocks import one_learning_step
 if TYPE_CHECKING:
     from rl_course.noise import GaussianNoise, OrnsteinUhlenbeckNoise
 
-CHECKPOINT_FORMAT = 3
+CHECKPOINT_FORMAT = 4
 
 
 def _to_saveable(value):
@@ -62,97 +66,87 @@ def _from_saved(value):
 
 
 class Agent(ABC):
-    """The loop around an algorithm. Subclasses fill ``self.networks`` and ``self.optimizers`` (name -> object).
+    """The machinery around an algorithm. Subclasses fill ``self.networks`` and ``self.optimizers``
+    (name -> object) and write :meth:`advance` and :meth:`greedy_policy`.
 
     ``HYPERPARAMETERS`` name the settings a checkpoint keeps: a run resumed with other values is refused.
+    ``COUNTERS`` name the counts a checkpoint keeps besides. ``lr_at(step)``, where an agent has one, sets
+    every optimiser's learning rate from the step count before each learning step (a schedule of
+    :mod:`rl_course.schedules`); a resumed run needs nothing more to follow it.
     """
 
     HYPERPARAMETERS: tuple[str, ...] = ("seed",)
-    gamma: float  # the discount of the agents that bootstrap
-    n_step: int = 1  # the rewards a sample of their memory sums
+    COUNTERS: tuple[str, ...] = ("total_time_step", "episode", "train_seconds", "eval_seconds")
+    loss_log_every = 100  # agent steps between two logged rows of losses, each the mean of the learning steps between
+    lr_at: Callable[[int], float] | None = None
 
-    def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, seed: int, device: str | torch.device | None = None,
-                 metrics: MetricsLog | None = None):
+    def __init__(self, seed: int, device: str | torch.device | None = None, metrics: MetricsLog | None = None):
         """
         Args:
-            env: the training environment (gymnasium API); its episode i is reset with seed ``seed + i``.
-            replay_buffer: the memory the loop stores transitions in and the learning steps sample from.
-            seed: seeds the mini-batch sampling, the warm-up's random actions and the episodes.
+            seed: seeds the agent's own random streams (``self.rng`` and those of its subclass).
             device: where the networks live (default: :func:`rl_course.default_device`).
             metrics: where the run logs (default: a fresh in-memory :class:`MetricsLog`).
         """
-        self.env, self.replay_buffer, self.seed = env, replay_buffer, int(seed)
+        self.seed = int(seed)
         self.device = torch.device(device) if device is not None else default_device()
         self.metrics = metrics if metrics is not None else MetricsLog()
-        self.rng = np.random.default_rng(seed)  # mini-batch sampling
-        env.action_space.seed(seed)  # warm-up actions
+        self.rng = np.random.default_rng(seed)
         self.networks: dict[str, nn.Module] = {}
         self.optimizers: dict[str, torch.optim.Optimizer] = {}
-        self.total_time_step = 0
-        self.episode = 0
+        self.total_time_step = 0  # agent steps, over every environment the agent plays
+        self.episode = 0  # training episodes finished
         self.pending_losses: dict[str, tuple[float, int]] = {}  # loss -> (sum, count) since its last logged row
         self.train_seconds = 0.0  # wall time spent training, evaluations excluded
         self.eval_seconds = 0.0  # wall time spent in the periodic evaluations
 
     # ------------------------------------------------------------- the algorithm (override)
     @abstractmethod
-    def decide_agent_actions(self, observation, exploring: bool):
-        """The action for one observation (a tensor on ``self.device``); ``exploring`` adds the exploration of
-        training."""
+    def advance(self, run: TrainingRun) -> bool:
+        """Play and learn one unit of the algorithm's experience, counting its steps in ``total_time_step`` and
+        telling ``run`` of its episodes and losses; True where a checkpoint written now resumes exactly."""
 
     @abstractmethod
-    def update_behavior_network(self) -> dict[str, float]:
-        """One learning step on a mini-batch from ``self.replay_buffer``; returns metrics to log."""
+    def greedy_policy(self) -> Callable:
+        """``observation -> action`` without exploration, for one environment: what evaluations drive."""
 
-    def update_target_network(self) -> None:  # noqa: B027  (an optional hook: by default a no-op)
-        """Move the target networks after a learning step; agents without targets keep this no-op."""
+    def start_training(self) -> None:  # noqa: B027  (an optional hook: by default a no-op)
+        """Called as each :meth:`train` begins, on a fresh agent or one just loaded from a checkpoint."""
 
-    def begin_episode(self) -> None:  # noqa: B027  (an optional hook: by default a no-op)
-        """Called at every episode start of training; agents whose exploration has a memory reset it here."""
+    def end_training(self, run: TrainingRun) -> None:  # noqa: B027  (an optional hook: by default a no-op)
+        """Called as each :meth:`train` ends, before its last checkpoint."""
 
     def random_generators(self) -> dict[str, np.random.Generator]:
-        """Every generator a checkpoint must save; subclasses add theirs (e.g. exploration noise)."""
-        return {"agent": self.rng, "action_space": self.env.action_space.np_random}
+        """Every NumPy generator a checkpoint must save; subclasses add theirs (e.g. exploration noise)."""
+        return {"agent": self.rng}
 
-    @property
-    def bootstrap_discount(self) -> float:
-        """gamma^n: what a target multiplies the bootstrapped value by, n steps on.
+    def torch_generators(self) -> dict[str, torch.Generator]:
+        """Every torch generator of the agent's own a checkpoint must save (PPO's draws)."""
+        return {}
 
-        A memory of n-step transitions (``n_step``) has already summed the n rewards in between.
-        """
-        return self.gamma ** self.n_step
-
-    def on_device(self, observation) -> torch.Tensor:
-        """The environment's observation as a tensor on the agent's device, as ``decide_agent_actions`` gets it
-        (on the CPU it shares the array's memory; the replay buffer keeps the array itself)."""
-        return torch.as_tensor(observation, device=self.device)
-
-    def update(self) -> dict[str, float]:
-        metrics = self.update_behavior_network()
-        self.update_target_network()
-        return metrics
+    def follow_lr_schedule(self) -> None:
+        """Set each optimiser's learning rate to ``lr_at(total_time_step)``, where the agent has a schedule."""
+        if self.lr_at is None:
+            return
+        for optimizer in self.optimizers.values():
+            for group in optimizer.param_groups:
+                group["lr"] = self.lr_at(self.total_time_step)
 
     # ------------------------------------------------------------- the loop
-    def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, eval_every: int = 0,
-              eval_seeds: Sequence[int] = (), eval_env: gym.Env | None = None,
-              checkpoint_path: str | Path | None = None, checkpoint_every: int = 0,
+    def train(self, total_steps: int, *, eval_every: int = 0, eval_seeds: Sequence[int] = (),
+              eval_env: gym.Env | None = None, checkpoint_path: str | Path | None = None, checkpoint_every: int = 0,
               snapshot_dir: str | Path | None = None, snapshot_names: Sequence[str] | None = None,
               progress: bool = True) -> MetricsLog:
-        """Train until ``total_steps`` environment steps (counting those of earlier, resumed runs).
-
-        Each step: act, step the environment, store the transition, learn; at an episode's end, start the
-        next one. The bookkeeping around it (the clock, evaluations, snapshots, checkpoints, the progress
-        bar) is :class:`TrainingRun`'s. At the end, an episode still in progress counts as truncated.
+        """Train until ``total_steps`` agent steps (counting those of earlier, resumed runs): a second call
+        continues the run where the first stopped.
 
         Args:
-            total_steps: where to stop, in environment steps since the run began.
-            warmup_steps: the first actions are uniformly random, and nothing is learnt before them.
-            update_every: environment steps per learning step.
-            eval_every: evaluate the policy without exploration every so many steps (0: never).
+            total_steps: where to stop, in agent steps since the run began.
+            eval_every: evaluate the greedy policy each time the step count passes a multiple of it (0: never).
             eval_seeds: one evaluation episode per seed.
             eval_env: the environment to evaluate in, a copy of the training one.
             checkpoint_path: where to write checkpoints; resuming from one continues exactly as this run goes on.
-            checkpoint_every: a checkpoint at the first episode end after every so many steps, and at the end.
+            checkpoint_every: a checkpoint at the first point that resumes exactly (an episode's end, a
+                rollout's) after every so many steps, and at the end.
             snapshot_dir: save the weights after every evaluation, as ``step{N}.pt``, to choose from afterwards
                 (the policy before a late collapse, say), as :mod:`rl_course.pretrained` does.
             snapshot_names: the networks a snapshot keeps (default: every network).
@@ -163,49 +157,26 @@ class Agent(ABC):
                              "evaluating on the training env would cut its episode short)")
         run = TrainingRun(self, total_steps, eval_every, eval_seeds, eval_env, checkpoint_path, checkpoint_every,
                           snapshot_dir, snapshot_names, progress)
-        observation = self.start_episode()
+        self.start_training()
         while self.total_time_step < total_steps:
-            action = self.act(observation, at_random=self.total_time_step < warmup_steps)
-            next_observation, reward, terminated, truncated, _ = self.env.step(action)
-            self.replay_buffer.add(observation, action, reward, next_observation, terminated, truncated)
-            observation = next_observation  # the step that is easy to forget
-            self.total_time_step += 1
-            run.count_step(reward)
-            if self.total_time_step > warmup_steps and self.total_time_step % update_every == 0:
-                run.add_losses(self.update())
-            run.log_losses_when_due()
-            run.evaluate_when_due()
-            if terminated or truncated:
-                run.end_episode()
-                observation = self.start_episode()
+            before = self.total_time_step
+            resumable = self.advance(run)
+            run.log_losses_when_due(before)
+            run.evaluate_when_due(before)
+            if resumable:
+                run.checkpoint_when_due()
+        self.end_training(run)
         run.finish()
         return self.metrics
 
-    def start_episode(self):
-        """Reset the training environment for the next episode (seed ``seed + episode``); its first observation."""
-        observation, _ = self.env.reset(seed=self.seed + self.episode)
-        self.begin_episode()
-        return observation
-
-    def act(self, observation, at_random: bool):
-        """The action of a training step: uniformly random during the warm-up, else the exploring policy's."""
-        if at_random:
-            return self.env.action_space.sample()
-        with torch.no_grad():
-            return self.decide_agent_actions(self.on_device(observation), exploring=True)
-
-    def evaluate(self, seeds: Sequence[int], env: gym.Env | None = None) -> Evaluation:
-        """The policy without exploration, one episode per seed (on ``env``, default the training env's copy).
+    def evaluate(self, seeds: Sequence[int], env: gym.Env) -> Evaluation:
+        """The greedy policy, one episode per seed on ``env``.
 
         The random generators are put back as they were: a greedy action may still roll its die, but
         training's streams go on as if no evaluation had happened, so how often a run evaluates cannot
         change what it learns.
         """
-        env = env if env is not None else self.env
-
-        def policy(observation):
-            with torch.no_grad():
-                return self.decide_agent_actions(self.on_device(observation), exploring=False)
+        policy = self.greedy_policy()
         generator_states = [(rng, rng.bit_generator.state) for rng in self.random_generators().values()]
         for network in self.networks.values():
             network.eval()
@@ -225,6 +196,7 @@ class Agent(ABC):
         if unknown:
             raise KeyError(f"no network named {unknown}; this agent has {sorted(self.networks)}")
         weights = {"agent": type(self).__name__, "networks": {n: self.networks[n].state_dict() for n in names}}
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         atomic_write(Path(path), lambda temporary: torch.save(weights, temporary))
 
     def load(self, path: str | Path) -> None:
@@ -246,15 +218,9 @@ class Agent(ABC):
                 raise ValueError(f"the weights of {name!r} in {where} do not fit this agent's {name!r} "
                                  f"(another architecture?):\n{error}") from None
 
-    def exploration_state(self) -> dict:
-        """What a checkpoint must keep of the exploration besides its random generators (an OU noise's x)."""
-        return {}
-
-    def load_exploration_state(self, state: dict) -> None:  # noqa: B027  (an optional hook: by default a no-op)
-        """Restore what :meth:`exploration_state` returned."""
-
     def resumable_state(self) -> dict:
-        """Everything to resume: networks, optimisers, replay buffer, counters, metrics, exploration, every RNG.
+        """Everything to resume: networks, optimisers, counters, metrics, every random generator; subclasses
+        add theirs (a replay memory, an exploration's state).
 
         The values are the agent's own (not copies): write them out, or copy them, before training on.
         """
@@ -262,14 +228,12 @@ class Agent(ABC):
             "format": CHECKPOINT_FORMAT, "agent": type(self).__name__,
             "networks": {n: m.state_dict() for n, m in self.networks.items()},
             "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
-            "replay_buffer": self.replay_buffer.state_dict(),
             "hyperparameters": {name: getattr(self, name) for name in self.HYPERPARAMETERS},
-            "counters": {"total_time_step": self.total_time_step, "episode": self.episode,
-                         "train_seconds": self.train_seconds, "eval_seconds": self.eval_seconds},
+            "counters": {name: getattr(self, name) for name in self.COUNTERS},
             "metrics": {name: list(rows) for name, rows in self.metrics.history.items()},
             "pending_losses": {name: list(pair) for name, pair in self.pending_losses.items()},
-            "exploration": self.exploration_state(),
             "generators": {n: g.bit_generator.state for n, g in self.random_generators().items()},
+            "torch_generators": {n: g.get_state() for n, g in self.torch_generators().items()},
             "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(legacy=False),
             "python_rng": random.getstate(),
         }
@@ -277,6 +241,7 @@ class Agent(ABC):
     def save_checkpoint(self, path: str | Path) -> None:
         """Write :meth:`resumable_state` to ``path``, atomically and durably."""
         state = _to_saveable(self.resumable_state())
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
         atomic_write(Path(path), lambda temporary: torch.save(state, temporary))
 
     def load_checkpoint(self, path: str | Path) -> None:
@@ -293,21 +258,23 @@ class Agent(ABC):
         missing = sorted(set(self.resumable_state()) - set(state))
         if missing:
             raise DamagedFileError(f"{path} lacks {', '.join(missing)}; delete it to start the run afresh")
-        before = copy.deepcopy({name: value for name, value in self.resumable_state().items()
-                                if name != "replay_buffer"})
-        before["replay_buffer"] = self.replay_buffer.state_dict()  # loading replaces its arrays, never writes into them
+        before = self.state_to_roll_back()
         try:
             self._restore(state, str(path))
         except BaseException:
             self._restore(before, "the state before loading")
             raise
 
+    def state_to_roll_back(self) -> dict:
+        """A copy of :meth:`resumable_state` that a failed load puts back."""
+        return copy.deepcopy(self.resumable_state())
+
     def _restore(self, state: dict, where: str) -> None:
         differences = [f"{name} {saved!r} there, {getattr(self, name)!r} here"
                        for name, saved in state["hyperparameters"].items() if saved != getattr(self, name)]
         if differences:
             raise CheckpointMismatchError(f"{where} was trained with other hyperparameters: {'; '.join(differences)}; "
-                             "build the agent as the saved run did, or start the run afresh")
+                                          "build the agent as the saved run did, or start the run afresh")
         self._load_networks(state["networks"], where, require_all=True)
         unknown = sorted(set(state["optimizers"]) ^ set(self.optimizers))
         if unknown:
@@ -315,19 +282,171 @@ class Agent(ABC):
                            f"{sorted(self.optimizers)}")
         for name, optimizer_state in state["optimizers"].items():
             self.optimizers[name].load_state_dict(optimizer_state)
-        self.replay_buffer.load_state_dict(_from_saved(state["replay_buffer"]))
-        counters = state["counters"]
-        self.total_time_step, self.episode = counters["total_time_step"], counters["episode"]
-        self.train_seconds, self.eval_seconds = counters["train_seconds"], counters["eval_seconds"]
+        for name in self.COUNTERS:
+            setattr(self, name, state["counters"][name])
         self.metrics.restore({name: [tuple(row) for row in rows] for name, rows in state["metrics"].items()})
         self.pending_losses = {name: (float(total), int(count))
                                for name, (total, count) in state["pending_losses"].items()}
-        self.load_exploration_state(_from_saved(state["exploration"]))
         for name, generator in self.random_generators().items():
             generator.bit_generator.state = state["generators"][name]
-        torch.set_rng_state(state["torch_rng"])
+        for name, generator in self.torch_generators().items():
+            generator.set_state(state["torch_generators"][name].cpu())
+        torch.set_rng_state(state["torch_rng"].cpu())
         np.random.set_state(_from_saved(state["numpy_rng"]))
         random.setstate(tuple(state["python_rng"]))
+
+
+class ReplayAgent(Agent):
+    """An agent that learns off-policy from a replay memory, one environment step at a time (DQN, DDPG, TD3).
+
+    Each :meth:`advance`: act, step the environment, store the transition, learn when due; at an episode's
+    end, log it, and start the next one at the next step (after a checkpoint, when one is due). At a
+    run's end an episode still in progress counts as truncated.
+    """
+
+    gamma: float  # the discount of the agents that bootstrap
+    n_step: int = 1  # the rewards a sample of their memory sums
+
+    def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, seed: int, device: str | torch.device | None = None,
+                 metrics: MetricsLog | None = None):
+        """
+        Args:
+            env: the training environment (gymnasium API); its episode i is reset with seed ``seed + i``.
+            replay_buffer: the memory the loop stores transitions in and the learning steps sample from.
+            seed: seeds the mini-batch sampling, the warm-up's random actions and the episodes.
+            device, metrics: as for :class:`Agent`.
+        """
+        super().__init__(seed, device, metrics)
+        self.env, self.replay_buffer = env, replay_buffer
+        env.action_space.seed(seed)  # warm-up actions
+        self.warmup_steps, self.update_every = 0, 1
+        self.observation = None  # the current episode's, None between episodes
+        self.episode_return, self.episode_length = 0.0, 0
+
+    @abstractmethod
+    def decide_agent_actions(self, observation, exploring: bool):
+        """The action for one observation (a tensor on ``self.device``); ``exploring`` adds the exploration of
+        training."""
+
+    @abstractmethod
+    def update_behavior_network(self) -> dict[str, float]:
+        """One learning step on a mini-batch from ``self.replay_buffer``; returns metrics to log."""
+
+    def update_target_network(self) -> None:
+        """Move the target networks after a learning step; agents without targets keep this no-op."""
+
+    def begin_episode(self) -> None:
+        """Called at every episode start of training; agents whose exploration has a memory reset it here."""
+
+    def random_generators(self) -> dict[str, np.random.Generator]:
+        return {**super().random_generators(), "action_space": self.env.action_space.np_random}
+
+    @property
+    def bootstrap_discount(self) -> float:
+        """gamma^n: what a target multiplies the bootstrapped value by, n steps on.
+
+        A memory of n-step transitions (``n_step``) has already summed the n rewards in between.
+        """
+        return self.gamma ** self.n_step
+
+    def on_device(self, observation) -> torch.Tensor:
+        """The environment's observation as a tensor on the agent's device, as ``decide_agent_actions`` gets it
+        (on the CPU it shares the array's memory; the replay buffer keeps the array itself)."""
+        return torch.as_tensor(observation, device=self.device)
+
+    def update(self) -> dict[str, float]:
+        self.follow_lr_schedule()
+        metrics = self.update_behavior_network()
+        self.update_target_network()
+        return metrics
+
+    # ------------------------------------------------------------- the loop's steps
+    def train(self, total_steps: int, warmup_steps: int = 0, update_every: int = 1, **run_options) -> MetricsLog:
+        """:meth:`Agent.train`, with the replay agent's own two settings.
+
+        Args:
+            warmup_steps: the first actions are uniformly random, and nothing is learnt before them.
+            update_every: environment steps per learning step.
+            run_options: :meth:`Agent.train`'s (``eval_every``, ``checkpoint_path``, ...).
+        """
+        self.warmup_steps, self.update_every = warmup_steps, update_every
+        return super().train(total_steps, **run_options)
+
+    def start_training(self) -> None:
+        self.observation, self.episode_return, self.episode_length = None, 0.0, 0
+
+    def advance(self, run: TrainingRun) -> bool:
+        """One environment step, and a learning step when one is due; True at an episode's end."""
+        if self.observation is None:
+            self.observation = self.start_episode()
+        action = self.act(self.observation, at_random=self.total_time_step < self.warmup_steps)
+        next_observation, reward, terminated, truncated, _ = self.env.step(action)
+        self.replay_buffer.add(self.observation, action, reward, next_observation, terminated, truncated)
+        self.observation = next_observation  # the step that is easy to forget
+        self.total_time_step += 1
+        self.episode_return, self.episode_length = self.episode_return + float(reward), self.episode_length + 1
+        run.count_steps(1)
+        if self.total_time_step > self.warmup_steps and self.total_time_step % self.update_every == 0:
+            run.add_losses(self.update())
+        if not (terminated or truncated):
+            return False
+        self._end_episode(run)
+        return True
+
+    def _end_episode(self, run: TrainingRun) -> None:
+        run.end_episode(self.episode_return, self.episode_length)
+        self.observation, self.episode_return, self.episode_length = None, 0.0, 0
+
+    def end_training(self, run: TrainingRun) -> None:
+        """An episode in progress ends here (truncated), so the next run starts a fresh one."""
+        if self.episode_length:
+            self.replay_buffer.truncate_last_episode()
+            self._end_episode(run)
+
+    def start_episode(self):
+        """Reset the training environment for the next episode (seed ``seed + episode``); its first observation."""
+        observation, _ = self.env.reset(seed=self.seed + self.episode)
+        self.begin_episode()
+        return observation
+
+    def act(self, observation, at_random: bool):
+        """The action of a training step: uniformly random during the warm-up, else the exploring policy's."""
+        if at_random:
+            return self.env.action_space.sample()
+        with torch.no_grad():
+            return self.decide_agent_actions(self.on_device(observation), exploring=True)
+
+    def greedy_policy(self):
+        def policy(observation):
+            with torch.no_grad():
+                return self.decide_agent_actions(self.on_device(observation), exploring=False)
+        return policy
+
+    def evaluate(self, seeds: Sequence[int], env: gym.Env | None = None) -> Evaluation:
+        """:meth:`Agent.evaluate`, on ``env`` (default the training env's copy)."""
+        return super().evaluate(seeds, env if env is not None else self.env)
+
+    # ------------------------------------------------------------- what its checkpoints add
+    def exploration_state(self) -> dict:
+        """What a checkpoint must keep of the exploration besides its random generators (an OU noise's x)."""
+        return {}
+
+    def load_exploration_state(self, state: dict) -> None:
+        """Restore what :meth:`exploration_state` returned."""
+
+    def resumable_state(self) -> dict:
+        return {**super().resumable_state(), "replay_buffer": self.replay_buffer.state_dict(),
+                "exploration": self.exploration_state()}
+
+    def state_to_roll_back(self) -> dict:
+        state = dict(self.resumable_state())
+        memory = state.pop("replay_buffer")  # loading replaces its arrays, never writes into them: no copy needed
+        return {**copy.deepcopy(state), "replay_buffer": memory}
+
+    def _restore(self, state: dict, where: str) -> None:
+        super()._restore(state, where)
+        self.replay_buffer.load_state_dict(_from_saved(state["replay_buffer"]))
+        self.load_exploration_state(_from_saved(state["exploration"]))
 
 
 def parameters_not_in(network: nn.Module, *others: nn.Module) -> list[nn.Parameter]:
@@ -350,15 +469,14 @@ def frozen_copy(network: nn.Module, *others: nn.Module):
     return targets if others else targets[0]
 
 
-LOSS_LOG_EVERY = 100  # environment steps between two logged rows of losses, each the mean of the steps between
-
-
 class TrainingRun:
-    """The bookkeeping of one call of :meth:`Agent.train`: the clock, the episode's return, the progress
-    bar, evaluations with their snapshots, and checkpoints.
+    """The bookkeeping of one call of :meth:`Agent.train`: the clock, the progress bar, the episodes' and the
+    losses' rows, evaluations with their snapshots, and checkpoints.
 
     Training time and evaluation time are counted apart (``agent.train_seconds``, ``agent.eval_seconds``),
-    and the clock is read before a checkpoint is written, so a run resumed from it loses no time.
+    and the clock is read before a checkpoint is written, so a run resumed from it loses no time. A schedule
+    ("every N steps") is met when the step count passes a multiple of N, whether an agent's steps come one at
+    a time or a rollout at a time.
     """
 
     def __init__(self, agent: Agent, total_steps: int, eval_every: int, eval_seeds: Sequence[int],
@@ -369,13 +487,16 @@ class TrainingRun:
         self.snapshot_dir, self.snapshot_names = snapshot_dir, snapshot_names
         self.bar = tqdm(total=total_steps, initial=agent.total_time_step, disable=not progress, unit="step",
                         mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
-        self.episode_return, self.episode_length = 0.0, 0
         self.last_checkpoint = agent.total_time_step
         self.started = time.perf_counter()
 
-    def count_step(self, reward) -> None:
-        self.episode_return, self.episode_length = self.episode_return + float(reward), self.episode_length + 1
-        self.bar.update(1)
+    @staticmethod
+    def passed_multiple(before: int, now: int, every: int) -> bool:
+        """Whether the step count, from ``before`` to ``now``, passed (or reached) a multiple of ``every``."""
+        return bool(every) and now // every > before // every
+
+    def count_steps(self, steps: int) -> None:
+        self.bar.update(steps)
 
     def add_losses(self, losses: dict[str, float]) -> None:
         """Count one learning step's losses towards the mean that the next logged row holds."""
@@ -383,13 +504,20 @@ class TrainingRun:
             total, count = self.agent.pending_losses.get(name, (0.0, 0))
             self.agent.pending_losses[name] = (total + value, count + 1)
 
-    def log_losses_when_due(self) -> None:
-        """Every ``LOSS_LOG_EVERY`` steps, whatever the learning frequency: each loss's mean since the last row."""
+    def log_losses_when_due(self, before: int) -> None:
+        """Every ``agent.loss_log_every`` steps, however often it learns: each loss's mean since its last row."""
         agent = self.agent
-        if agent.total_time_step % LOSS_LOG_EVERY == 0 and agent.pending_losses:
+        if self.passed_multiple(before, agent.total_time_step, agent.loss_log_every) and agent.pending_losses:
             agent.metrics.log(agent.total_time_step, **{name: total / count
                                                         for name, (total, count) in agent.pending_losses.items()})
             agent.pending_losses = {}
+
+    def end_episode(self, episode_return: float, episode_length: int) -> None:
+        """Log a finished training episode and count it."""
+        agent = self.agent
+        agent.metrics.log(agent.total_time_step, episode_return=episode_return, episode_length=episode_length)
+        agent.episode += 1
+        self.bar.set_postfix(episode=agent.episode, ret=f"{episode_return:.1f}", refresh=False)
 
     def count_training(self) -> float:
         """Add the wall time since the clock last started to ``train_seconds``; return now."""
@@ -397,10 +525,10 @@ class TrainingRun:
         self.agent.train_seconds += now - self.started
         return now
 
-    def evaluate_when_due(self) -> None:
-        """Every ``eval_every`` steps: the policy without exploration on ``eval_seeds``, logged, and a snapshot."""
+    def evaluate_when_due(self, before: int) -> None:
+        """Every ``eval_every`` steps: the greedy policy on ``eval_seeds``, logged, and a snapshot."""
         agent = self.agent
-        if not self.eval_every or agent.total_time_step % self.eval_every:
+        if not self.passed_multiple(before, agent.total_time_step, self.eval_every):
             return
         evaluation_started = self.count_training()
         result = agent.evaluate(self.eval_seeds, self.eval_env)
@@ -411,35 +539,24 @@ class TrainingRun:
         self.started = time.perf_counter()
         agent.eval_seconds += self.started - evaluation_started
 
-    def end_episode(self) -> None:
-        """Log the episode, count it, and write a checkpoint when one is due."""
+    def checkpoint_when_due(self) -> None:
+        """At a point that resumes exactly: a checkpoint, once ``checkpoint_every`` steps have passed since the last."""
         agent = self.agent
-        agent.metrics.log(agent.total_time_step, episode_return=self.episode_return,
-                          episode_length=self.episode_length)
-        self.bar.set_postfix(episode=agent.episode, ret=f"{self.episode_return:.1f}", refresh=False)
-        agent.episode += 1
         if (self.checkpoint_path and self.checkpoint_every
                 and agent.total_time_step - self.last_checkpoint >= self.checkpoint_every):
             self.started = self.count_training()  # so a run resumed from it loses none
             agent.save_checkpoint(self.checkpoint_path)
             self.last_checkpoint = agent.total_time_step
-        self.episode_return, self.episode_length = 0.0, 0
 
     def finish(self) -> None:
-        """Stop the clock; an episode in progress ends here (truncated), so the next run starts a fresh one."""
-        agent = self.agent
+        """Stop the clock, close the bar, and write the last checkpoint."""
         self.count_training()
         self.bar.close()
-        if self.episode_length:
-            agent.replay_buffer.truncate_last_episode()
-            agent.metrics.log(agent.total_time_step, episode_return=self.episode_return,
-                              episode_length=self.episode_length)
-            agent.episode += 1
         if self.checkpoint_path:
-            agent.save_checkpoint(self.checkpoint_path)
+            self.agent.save_checkpoint(self.checkpoint_path)
 
 
-class DQNBaseAgent(Agent):
+class DQNBaseAgent(ReplayAgent):
     """DQN's shape (Mnih et al. 2015): ``q_net``, its ``target_q_net``, one Adam optimiser.
 
     Subclasses sync the target network with ``q_net`` every ``target_update_every``
@@ -463,7 +580,7 @@ class DQNBaseAgent(Agent):
                  device: str | torch.device | None = None, metrics: MetricsLog | None = None):
         """
         Args:
-            env, replay_buffer, seed, device, metrics: as for :class:`Agent`.
+            env, replay_buffer, seed, device, metrics: as for :class:`ReplayAgent`.
             q_net: observations ``(batch, *obs_shape)`` -> Q-values ``(batch, n_actions)``; its target is a copy.
             epsilon_at: environment step -> the exploration rate.
             gamma: the discount; n_step: the rewards a sample of the memory sums (its target discounts by gamma^n).
@@ -493,15 +610,10 @@ class DQNBaseAgent(Agent):
                              f"sync every {math.lcm(self.target_update_every, update_every)} steps; make it a multiple")
         return super().train(total_steps, warmup_steps, update_every, **kwargs)
 
-    def update(self) -> dict[str, float]:
-        if self.lr_at is not None:  # read from the step, not a scheduler's state: a resumed run needs nothing more
-            for group in self.optimizer.param_groups:
-                group["lr"] = self.lr_at(self.total_time_step)
-        return super().update()
 
 
 
-class DeterministicActorAgent(Agent):
+class DeterministicActorAgent(ReplayAgent):
     """An actor that acts deterministically and explores by the noise ``self.noise`` adds (DDPG, TD3).
 
     The noise's generator, its reset at each episode start and its state go into checkpoints with it.
@@ -539,7 +651,7 @@ class DDPGBaseAgent(DeterministicActorAgent):
                  device: str | torch.device | None = None, metrics: MetricsLog | None = None):
         """
         Args:
-            env, replay_buffer, seed, device, metrics: as for :class:`Agent`.
+            env, replay_buffer, seed, device, metrics: as for :class:`ReplayAgent`.
             actor: observations ``(batch, obs_dim)`` -> actions ``(batch, action_dim)`` within the bounds.
             critic: observations and actions -> Q-values ``(batch,)``.
             noise: the exploration noise added to the actor's actions in training.
@@ -585,7 +697,7 @@ class TD3BaseAgent(DeterministicActorAgent):
                  device: str | torch.device | None = None, metrics: MetricsLog | None = None):
         """
         Args:
-            env, replay_buffer, seed, device, metrics: as for :class:`Agent`.
+            env, replay_buffer, seed, device, metrics: as for :class:`ReplayAgent`.
             actor, critic1, critic2: as for :class:`DDPGBaseAgent`, two critics initialised apart.
             noise: the exploration noise; noise_schedule: step -> its sigma, set at each episode's start.
             gamma, tau, lr_actor, lr_critic, batch_size: as for :class:`DDPGBaseAgent`.

@@ -120,26 +120,3 @@ class CarRacing(car_racing.CarRacing):
 
 
 gym.register(ENV_ID, entry_point=CarRacing, max_episode_steps=1000, reward_threshold=900)
-
-
-DRIVE_FIGURES = ("return", "speed", "brake", "tiles", "grass_steps")
-
-
-def drive_statistics(policy, env: gym.Env, seeds) -> np.ndarray:
-    """What a return hides, from one greedy drive per track: ``(len(seeds), 5)``, the columns
-    :data:`DRIVE_FIGURES`: the task's return, the car's mean speed, its mean brake (as the wheels
-    applied it, after any cap), the share of the track's tiles visited, and the agent steps that
-    ended with all four wheels on the grass. ``env`` is a course CarRacing (``make_carracing``)."""
-    rows = []
-    for seed in seeds:
-        observation, _ = env.reset(seed=seed)
-        race, total, speeds, brakes, on_grass, done = env.unwrapped, 0.0, [], [], 0, False
-        while not done:
-            observation, reward, terminated, truncated, _ = env.step(policy(observation))
-            total += reward
-            speeds.append(np.linalg.norm(race.car.hull.linearVelocity))
-            brakes.append(race.car.wheels[0].brake)
-            on_grass += all(len(wheel.tiles) == 0 for wheel in race.car.wheels)
-            done = terminated or truncated
-        rows.append((total, np.mean(speeds), np.mean(brakes), race.tile_visited_count / len(race.track), on_grass))
-    return np.array(rows)

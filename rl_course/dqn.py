@@ -26,7 +26,7 @@ from rl_course.lessons.dqn_cartpole import (
 )
 from rl_course.lessons.dqn_pong import NatureCNN
 from rl_course.lessons.qlearning import linear_epsilon
-from rl_course.network_blocks import QNetwork
+from rl_course.networks import QNetwork
 
 
 class DQNAgent(DQNBaseAgent):

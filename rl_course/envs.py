@@ -1,14 +1,21 @@
-"""Environment helpers: wrappers that turn one environment into what a lesson needs."""
+"""Environment helpers: wrappers that turn one environment into what a lesson needs.
+
+The makers take a custom reward as a wrapper from their callers (``reward_wrapper``), so this module,
+below the lessons, imports none: what composes a lesson's reward with an environment sits above both
+(:func:`rl_course.pretrained.make_env`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import cv2
 import gymnasium as gym
 import numpy as np
 
 from rl_course import car_racing
+
+RewardWrapper = Callable[[gym.Env], gym.Env]
 
 
 class DiscretizeObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -172,18 +179,18 @@ class BrakeLimit(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
         return np.clip(action, self.action_space.low, self.action_space.high)
 
 
-def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: dict | None = None,
+def make_carracing(action_repeat: int = 4, stack_size: int = 4, reward_wrapper: RewardWrapper | None = None,
                    max_brake: float | None = None, env_id: str = car_racing.ENV_ID, frame_size: int = 64,
                    **make_kwargs) -> gym.Env:
     """CarRacing-v3 as the TD3 lab's agent sees it: 64x64 grayscale frames without the dashboard, each
     action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 64, 64)`` uint8.
 
-    ``grass_penalty``: the keyword arguments of ``GrassPenalty`` to train on the custom reward
-    (per frame, under the action repeat); ``None`` keeps the task's own reward, for evaluation.
+    ``reward_wrapper``: ``env -> env`` with a custom reward to train on, applied per frame, under the action
+    repeat (notebook 05's ``GrassPenalty``, say); ``None`` keeps the task's own reward, for evaluation.
     ``max_brake``: ``BrakeLimit``'s cap on the brake; ``None`` keeps the full [0, 1].
     ``env_id``: the course's CarRacing (``rl_course.car_racing``), or gymnasium's own ``"CarRacing-v3"``,
     which draws the same frames, slower. ``continuous=False`` (passed to ``gym.make``) gives CarRacing's
-    five discrete actions (nothing, left, right, gas, brake), for DQN; ``frame_size`` 84 the Nature CNN's frames.
+    five discrete actions (nothing, right, left, gas, brake), for DQN; ``frame_size`` 84 the Nature CNN's frames.
     """
     if max_brake is not None and make_kwargs.get("continuous") is False:
         raise ValueError("max_brake caps a continuous brake; CarRacing's discrete actions brake at 0.8: "
@@ -191,10 +198,8 @@ def make_carracing(action_repeat: int = 4, stack_size: int = 4, grass_penalty: d
     env = gym.make(env_id, **make_kwargs)
     if max_brake is not None:
         env = BrakeLimit(env, max_brake)
-    if grass_penalty is not None:
-        # imported here: notebook 05's lesson, which the wrappers of the earlier notebooks must not load
-        from rl_course.lessons.td3_carracing import GrassPenalty
-        env = GrassPenalty(env, **grass_penalty)
+    if reward_wrapper is not None:
+        env = reward_wrapper(env)
     env = CarRacingPreprocessing(env, action_repeat=action_repeat, frame_size=frame_size)
     return gym.wrappers.FrameStackObservation(env, stack_size)
 
@@ -242,12 +247,9 @@ class CartPoleShapedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
 
 
-def make_bipedal(hardcore: bool = False, fall_penalty: float | None = None, **make_kwargs) -> gym.Env:
-    """BipedalWalker-v3 (``hardcore``: with stumps, pits and stairs); ``fall_penalty`` replaces the -100
-    for falling (``FallPenalty``) to train on a custom reward; ``None`` keeps the task's own, for evaluation.
+def make_bipedal(hardcore: bool = False, reward_wrapper: RewardWrapper | None = None, **make_kwargs) -> gym.Env:
+    """BipedalWalker-v3 (``hardcore``: with stumps, pits and stairs); ``reward_wrapper``: ``env -> env`` with a
+    custom reward to train on (notebook 06's ``FallPenalty``, say); ``None`` keeps the task's own, for evaluation.
     """
     env = gym.make("BipedalWalker-v3", hardcore=hardcore, **make_kwargs)
-    if fall_penalty is None:
-        return env
-    from rl_course.lessons.td3_bipedal import FallPenalty  # notebook 06's lesson: loaded where it is used
-    return FallPenalty(env, fall_penalty)
+    return env if reward_wrapper is None else reward_wrapper(env)

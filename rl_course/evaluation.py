@@ -84,3 +84,26 @@ def estimated_and_true_values(estimate: Callable, policy: Callable, env: gym.Env
             discount *= gamma
             done = terminated or truncated
     return estimated, true
+
+
+DRIVE_FIGURES = ("return", "speed", "brake", "tiles", "grass_steps")
+
+
+def drive_statistics(policy, env: gym.Env, seeds) -> np.ndarray:
+    """What a return hides, from one greedy drive per track: ``(len(seeds), 5)``, the columns
+    :data:`DRIVE_FIGURES`: the task's return, the car's mean speed, its mean brake (as the wheels
+    applied it, after any cap), the share of the track's tiles visited, and the agent steps that
+    ended with all four wheels on the grass. ``env`` is a CarRacing (``rl_course.envs.make_carracing``)."""
+    rows = []
+    for seed in seeds:
+        observation, _ = env.reset(seed=seed)
+        race, total, speeds, brakes, on_grass, done = env.unwrapped, 0.0, [], [], 0, False
+        while not done:
+            observation, reward, terminated, truncated, _ = env.step(policy(observation))
+            total += reward
+            speeds.append(np.linalg.norm(race.car.hull.linearVelocity))
+            brakes.append(race.car.wheels[0].brake)
+            on_grass += all(len(wheel.tiles) == 0 for wheel in race.car.wheels)
+            done = terminated or truncated
+        rows.append((total, np.mean(speeds), np.mean(brakes), race.tile_visited_count / len(race.track), on_grass))
+    return np.array(rows)

@@ -1,5 +1,5 @@
 """Network building blocks below every lesson: the MLP, input checks, frames scaled for a network,
-the MLP Q-network, and what the networks of one learning step share.
+and what the networks of one learning step share.
 
 Frames enter as uint8 ``(batch, k, 84, 84)`` (Atari) or ``(batch, k, 64, 64)`` (CarRacing) and are
 scaled to [0, 1] inside the network, so replay buffers keep them as uint8 (4x less memory than
@@ -111,19 +111,6 @@ def frames_to_unit_range(frames: torch.Tensor) -> torch.Tensor:
     if frames.is_floating_point() and frames.numel() and frames.max() > 1.0:
         raise ValueError("float frames must be scaled to [0, 1]; pass the uint8 frames and the network scales them")
     return frames.float()
-
-
-class QNetwork(nn.Module):
-    """An MLP Q-network: ``(batch, obs_dim)`` -> ``(batch, n_actions)``."""
-
-    def __init__(self, obs_dim: int, n_actions: int, hidden=(128, 128)):
-        super().__init__()
-        self.input_shape, self.n_actions = (obs_dim,), n_actions
-        self.body = mlp([obs_dim, *hidden, n_actions])
-
-    def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        check_input(observations, self.input_shape, type(self).__name__)
-        return self.body(observations.float())
 
 
 @contextmanager

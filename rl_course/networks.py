@@ -1,21 +1,44 @@
-"""Actors and critics, for vectors and for pixels: what notebooks 04 to 06 build their agents from.
+"""Every network the library's agents are built from: DQN's MLP Q-network (notebook 02), the actors and
+critics of DDPG and TD3 for vectors and for pixels (notebooks 04 to 06), and PPO's policy and value networks
+(notebook 07). A network that is itself a TODO (notebook 03's ``NatureCNN``) lives in its lesson.
 
-They compose notebook 04's lessons (``squash_to_bounds``, ``critic_value``) with the building blocks
-of :mod:`rl_course.network_blocks`; the pixel versions encode frame stacks with a small CNN first.
+The actors and critics compose notebook 04's lessons (``squash_to_bounds``, ``critic_value``), loaded when
+one is first built, so notebook 02's Q-network loads no later lesson; the pixel networks encode frame stacks
+with a small CNN first (:func:`pixel_encoder`).
 """
 
 from __future__ import annotations
 
 import weakref
 
+import gymnasium as gym
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from rl_course import network_blocks
-from rl_course.envs import CarRacingPreprocessing
-from rl_course.lessons.ddpg import critic_value, squash_to_bounds
+from rl_course.distributions import BoundedBeta, CategoricalActions
 from rl_course.network_blocks import check_input, frames_to_unit_range, mlp
+
+
+class QNetwork(nn.Module):
+    """An MLP Q-network: ``(batch, obs_dim)`` -> ``(batch, n_actions)``."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden=(128, 128)):
+        super().__init__()
+        self.input_shape, self.n_actions = (obs_dim,), n_actions
+        self.body = mlp([obs_dim, *hidden, n_actions])
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        check_input(observations, self.input_shape, type(self).__name__)
+        return self.body(observations.float())
+
+
+def _squash_and_critic_value():
+    """Notebook 04's ``squash_to_bounds`` and ``critic_value``, loaded where an actor or critic is built."""
+    from rl_course.lessons.ddpg import critic_value, squash_to_bounds
+    return squash_to_bounds, critic_value
 
 
 class Actor(nn.Module):
@@ -32,6 +55,7 @@ class Actor(nn.Module):
         self.register_buffer("action_high", high)
         self.input_shape = (obs_dim,)
         self.body = mlp([obs_dim, *hidden, len(low)])
+        self.squash = _squash_and_critic_value()[0]
 
     def encode(self, observations: torch.Tensor) -> torch.Tensor:
         check_input(observations, self.input_shape, type(self).__name__)
@@ -42,7 +66,7 @@ class Actor(nn.Module):
         return self.body(self.encode(observations))
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
-        return squash_to_bounds(self.raw(observations), self.action_low, self.action_high)
+        return self.squash(self.raw(observations), self.action_low, self.action_high)
 
 
 class Critic(nn.Module):
@@ -52,6 +76,7 @@ class Critic(nn.Module):
         super().__init__()
         self.input_shape, self.action_dim = (obs_dim,), action_dim
         self.body = mlp([obs_dim + action_dim, *hidden, 1])
+        self.critic_value = _squash_and_critic_value()[1]
 
     def encode(self, observations: torch.Tensor) -> torch.Tensor:
         check_input(observations, self.input_shape, type(self).__name__)
@@ -59,18 +84,26 @@ class Critic(nn.Module):
 
     def forward(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         check_input(actions, (self.action_dim,), f"{type(self).__name__} (actions)")
-        return critic_value(self.body, self.encode(observations), actions.float())
+        return self.critic_value(self.body, self.encode(observations), actions.float())
 
 
-PIXEL_FRAME = CarRacingPreprocessing.FRAME_SIZE  # the pixel networks see CarRacing's frames, 64x64
-PIXEL_SIDE = ((PIXEL_FRAME - 8) // 4 + 1 - 4) // 2 + 1  # after conv1 (8x8, stride 4) and conv2 (4x4, stride 2): 6
+PIXEL_FRAME = 64  # the side of the frames the pixel networks see by default: notebook 05's CarRacing frames
 PIXEL_FEATURES = 50  # the trunk's width: what the MLP after the encoder sees
 
 
-def pixel_encoder(stack_size: int) -> nn.Sequential:
+def encoded_side(frame_size: int) -> int:
+    """The side of the feature maps after conv1 (8x8, stride 4) and conv2 (4x4, stride 2): 6 for 64x64 frames."""
+    side = ((frame_size - 8) // 4 + 1 - 4) // 2 + 1
+    if side < 1:
+        raise ValueError(f"frames of side {frame_size} are too small for the pixel encoder's convolutions: "
+                         "give frames of at least 20x20")
+    return side
+
+
+def pixel_encoder(stack_size: int, frame_size: int = PIXEL_FRAME) -> nn.Sequential:
     """The first DQN's convolutions (Mnih et al. 2013) and a normalised trunk: ``(batch, k, 64, 64)`` in [0, 1] ->
     conv 16 8x8 stride 4 -> conv 32 4x4 stride 2 -> flatten 32*6*6 = 1152 -> linear 50 -> LayerNorm -> tanh
-    ``(batch, 50)``, ReLU between the convolutions.
+    ``(batch, 50)``, ReLU between the convolutions (other ``frame_size``s flatten 32 * side * side).
 
     Smaller than the Nature CNN because TD3 runs an encoder in each of six
     networks (actor, two critics, a target of each) at every learning step, and
@@ -79,9 +112,10 @@ def pixel_encoder(stack_size: int) -> nn.Sequential:
     SAC-AE and DrQ) bounds and normalises the features, so the critic's 3 action
     inputs join 50 features of a known scale rather than 1,152 unbounded ones.
     """
+    side = encoded_side(frame_size)
     return nn.Sequential(nn.Conv2d(stack_size, 16, kernel_size=8, stride=4), nn.ReLU(),
                          nn.Conv2d(16, 32, kernel_size=4, stride=2), nn.ReLU(), nn.Flatten(),
-                         nn.Linear(32 * PIXEL_SIDE * PIXEL_SIDE, PIXEL_FEATURES), nn.LayerNorm(PIXEL_FEATURES),
+                         nn.Linear(32 * side * side, PIXEL_FEATURES), nn.LayerNorm(PIXEL_FEATURES),
                          nn.Tanh())
 
 
@@ -134,11 +168,12 @@ class PixelActor(PixelInput, Actor):
     al. 2019, SAC-AE): on CarRacing it ended up ignoring the frames.
     """
 
-    def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(256,), encoder: nn.Module | None = None):
+    def __init__(self, action_low, action_high, stack_size: int = 4, hidden=(256,), encoder: nn.Module | None = None,
+                 frame_size: int = PIXEL_FRAME):
         super().__init__(PIXEL_FEATURES, action_low, action_high, hidden)
-        self.input_shape = (stack_size, PIXEL_FRAME, PIXEL_FRAME)
+        self.input_shape = (stack_size, frame_size, frame_size)
         self.shares_encoder = encoder is not None
-        self.encoder = encoder if encoder is not None else pixel_encoder(stack_size)
+        self.encoder = encoder if encoder is not None else pixel_encoder(stack_size, frame_size)
 
     def encode(self, frames: torch.Tensor) -> torch.Tensor:
         features = super().encode(frames)
@@ -148,10 +183,10 @@ class PixelActor(PixelInput, Actor):
 class PixelCritic(PixelInput, Critic):
     """``Critic`` on frames: ``(batch, k, 64, 64)`` uint8 and ``(batch, action_dim)`` -> ``(batch,)``."""
 
-    def __init__(self, action_dim: int, stack_size: int = 4, hidden=(256,)):
+    def __init__(self, action_dim: int, stack_size: int = 4, hidden=(256,), frame_size: int = PIXEL_FRAME):
         super().__init__(PIXEL_FEATURES, action_dim, hidden)
-        self.input_shape = (stack_size, PIXEL_FRAME, PIXEL_FRAME)
-        self.encoder = pixel_encoder(stack_size)
+        self.input_shape = (stack_size, frame_size, frame_size)
+        self.encoder = pixel_encoder(stack_size, frame_size)
 
 
 def tanh_saturation(actor: nn.Module, observations: torch.Tensor) -> torch.Tensor:
@@ -164,3 +199,80 @@ def tanh_saturation(actor: nn.Module, observations: torch.Tensor) -> torch.Tenso
     HER, on the raw outputs).
     """
     return actor.raw(observations).pow(2).mean()
+
+
+# ------------------------------------------------------------- policy gradients (notebook 07)
+class CategoricalPolicy(nn.Module):
+    """A stochastic policy over discrete actions: ``(batch, obs_dim)`` -> a categorical distribution."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden: tuple[int, ...] = (64,)):
+        super().__init__()
+        self.logits = mlp([obs_dim, *hidden, n_actions], nn.Tanh)
+
+    def forward(self, observations: torch.Tensor) -> CategoricalActions:
+        return CategoricalActions(logits=self.logits(observations))
+
+
+class ValueNetwork(nn.Module):
+    """V(s): ``(batch, obs_dim)`` -> ``(batch,)``."""
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...] = (64,)):
+        super().__init__()
+        self.body = mlp([obs_dim, *hidden, 1], nn.Tanh)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        return self.body(observations).squeeze(1)
+
+
+class ActorCritic(nn.Module):
+    """PPO's two networks for discrete actions: the policy's logits and V(s), each its own MLP."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden: tuple[int, ...] = (64, 64)):
+        super().__init__()
+        self.policy = CategoricalPolicy(obs_dim, n_actions, hidden)
+        self.value = ValueNetwork(obs_dim, hidden)
+
+    def policy_and_value(self, observations: torch.Tensor) -> tuple[CategoricalActions, torch.Tensor]:
+        return self.policy(observations), self.value(observations)
+
+
+class PixelActorCritic(nn.Module):
+    """PPO's networks for frame stacks ``(batch, k, 64, 64)`` uint8: one encoder (``pixel_encoder``) under a
+    Beta policy head over the bounded actions and a value head; both heads' gradients train the encoder."""
+
+    def __init__(self, action_low: np.ndarray, action_high: np.ndarray, stack_size: int = 4, hidden: int = 256,
+                 frame_size: int = PIXEL_FRAME):
+        super().__init__()
+        self.encoder = pixel_encoder(stack_size, frame_size)
+        self.action_dim = len(action_low)
+        self.policy_head = mlp([PIXEL_FEATURES, hidden, 2 * self.action_dim])
+        self.value_head = mlp([PIXEL_FEATURES, hidden, 1])
+        self.register_buffer("action_low", torch.as_tensor(action_low, dtype=torch.float32))
+        self.register_buffer("action_high", torch.as_tensor(action_high, dtype=torch.float32))
+
+    def policy(self, frames: torch.Tensor) -> BoundedBeta:
+        return self._beta(self.policy_head(self.encoder(frames_to_unit_range(frames))))
+
+    def value(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.value_head(self.encoder(frames_to_unit_range(frames))).squeeze(1)
+
+    def policy_and_value(self, frames: torch.Tensor) -> tuple[BoundedBeta, torch.Tensor]:
+        """Both heads on one pass of the encoder, as a learning step and acting need them."""
+        features = self.encoder(frames_to_unit_range(frames))
+        return self._beta(self.policy_head(features)), self.value_head(features).squeeze(1)
+
+    def _beta(self, head: torch.Tensor) -> BoundedBeta:
+        concentrations = F.softplus(head) + 1
+        alpha, beta = concentrations.split(self.action_dim, dim=-1)
+        return BoundedBeta(alpha, beta, self.action_low, self.action_high)
+
+
+def ppo_networks(observation_space, action_space, hidden: tuple[int, ...] = (64, 64)) -> nn.Module:
+    """PPO's networks for one environment's spaces: discrete actions on vectors, or bounded actions on frames."""
+    if isinstance(action_space, gym.spaces.Discrete) and len(observation_space.shape) == 1:
+        return ActorCritic(observation_space.shape[0], int(action_space.n), hidden)
+    if isinstance(action_space, gym.spaces.Box) and len(observation_space.shape) == 3:
+        return PixelActorCritic(action_space.low, action_space.high, observation_space.shape[0], hidden[0],
+                                observation_space.shape[-1])
+    raise ValueError(f"PPO here plays discrete actions on vector observations or bounded actions on frame stacks; "
+                     f"got {action_space} on observations of shape {observation_space.shape}")

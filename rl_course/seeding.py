@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -23,3 +24,19 @@ def seed_everything(seed: int) -> np.random.Generator:
     np.random.seed(seed)
     torch.manual_seed(seed)  # also seeds every CUDA device
     return np.random.default_rng(seed)
+
+
+@contextmanager
+def drawing_from(generator: torch.Generator):
+    """Inside the block, torch's draws on the CPU (a network's initialisation, a distribution's samples) come
+    from ``generator``, which goes on from where the block left it; torch's global stream is left as it was.
+
+    An agent that owns its stream so draws the same whatever else the notebook drew before, and changes
+    nothing for the cells after it (``torch.distributions`` take no generator of their own).
+    """
+    with torch.random.fork_rng(devices=[]):
+        torch.set_rng_state(generator.get_state())
+        try:
+            yield
+        finally:
+            generator.set_state(torch.get_rng_state())

@@ -26,7 +26,7 @@ from rl_course.evaluation import evaluate
 from rl_course.files import atomic_write
 from rl_course.instructor import training
 from rl_course.metrics import MetricsLog
-from rl_course.network_blocks import QNetwork
+from rl_course.networks import QNetwork
 from rl_course.pretrained import __main__ as pretrained_command
 from rl_course.video import encode_animated_png, encode_mp4, record_episode, show_episode
 from tests.conftest import ROOT

@@ -11,7 +11,7 @@ from torch import nn
 from rl_course.buffers import Batch
 from rl_course.checks._core import close, equal, expect, passed, run_student, tensors_equal
 from rl_course.checks._key import answer
-from rl_course.network_blocks import QNetwork
+from rl_course.networks import QNetwork
 
 
 class _RecordingQNet(QNetwork):

@@ -61,9 +61,9 @@ PPO_LOGGED = ("eval_return", "episode_return")
 def train_ppo_run(entry: dict, block_name: str, switches: dict, seed: int,
                   checkpoint: Path) -> tuple[dict, dict, float]:
     """One PPO pilot, one seed: its series ``eval_return`` and ``episode_return``, its test's
-    :data:`rl_course.car_racing.DRIVE_FIGURES` averaged over the block's test tracks, and its seconds."""
-    from rl_course.car_racing import DRIVE_FIGURES, drive_statistics
-    from rl_course.episodic_ppo import build_ppo_agent  # notebook 07's, which the TD3 blocks need not load
+    :data:`rl_course.evaluation.DRIVE_FIGURES` averaged over the block's test tracks, and its seconds."""
+    from rl_course.evaluation import DRIVE_FIGURES, drive_statistics
+    from rl_course.ppo import build_ppo_agent  # notebook 07's, which the TD3 blocks need not load
     budget = entry[block_name]
     h = {**entry["hyperparameters"], **budget.get("recipe", {}),
          **{key: value for key, value in switches.items() if key not in PPO_ENV_SWITCHES}}
@@ -73,10 +73,11 @@ def train_ppo_run(entry: dict, block_name: str, switches: dict, seed: int,
     if checkpoint.exists():
         agent.load_checkpoint(checkpoint)
     eval_env, eval_seed = pretrained.make_env(entry), entry["eval_seed"]
-    metrics = agent.run(budget["steps"], eval_every=budget["eval_every"], eval_env=eval_env,
-                        eval_seeds=range(eval_seed, eval_seed + budget["eval_episodes"]), checkpoint_path=checkpoint)
+    metrics = agent.train(budget["steps"], eval_every=budget["eval_every"], eval_env=eval_env,
+                          eval_seeds=range(eval_seed, eval_seed + budget["eval_episodes"]), checkpoint_path=checkpoint,
+                          checkpoint_every=1, progress=False)
     started = time.perf_counter()  # the test, on tracks apart from the evaluations', with the task's own length
-    drives = drive_statistics(agent.policy(), eval_env, range(budget["test_seed"],
+    drives = drive_statistics(agent.greedy_policy(), eval_env, range(budget["test_seed"],
                                                                budget["test_seed"] + budget["test_episodes"]))
     seconds = agent.train_seconds + agent.eval_seconds + time.perf_counter() - started
     measured = {f"test_{figure}": float(value) for figure, value in zip(DRIVE_FIGURES, drives.mean(axis=0))}

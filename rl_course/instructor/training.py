@@ -113,17 +113,18 @@ def _train_ppo(name: str, entry: dict, checkpoint_dir: Path | None) -> dict:
     if checkpoint_dir is None or entry.get("keep") != "best":
         raise pretrained.EntryError(f"{name}: a PPO entry ships its best evaluation (\"keep\": \"best\"), chosen "
                                     "among the snapshots it keeps in a checkpoint_dir")
-    from rl_course.episodic_ppo import build_ppo_agent  # notebook 07's, which the earlier entries need not load
+    from rl_course.ppo import build_ppo_agent  # notebook 07's, which the earlier entries need not load
     seed = entry["seeds"][0]
     agent = build_ppo_agent(entry, seed)
     checkpoint, snapshots = checkpoint_dir / f"{name}-seed{seed}.pt", checkpoint_dir / f"{name}-seed{seed}-snapshots"
     if checkpoint.exists():
         agent.load_checkpoint(checkpoint)
-        print(f"{name} seed {seed}: resumed from {checkpoint} at step {agent.total_steps:,}", flush=True)
+        print(f"{name} seed {seed}: resumed from {checkpoint} at step {agent.total_time_step:,}", flush=True)
     eval_env, eval_seed = pretrained.make_env(entry), entry["eval_seed"]
-    metrics = agent.run(entry["steps"], eval_every=entry["eval_every"],
-                        eval_seeds=range(eval_seed, eval_seed + entry["eval_episodes"]), eval_env=eval_env,
-                        checkpoint_path=checkpoint, snapshot_dir=snapshots)
+    metrics = agent.train(entry["steps"], eval_every=entry["eval_every"],
+                          eval_seeds=range(eval_seed, eval_seed + entry["eval_episodes"]), eval_env=eval_env,
+                          checkpoint_path=checkpoint, checkpoint_every=1, snapshot_dir=snapshots,
+                          snapshot_names=[entry["policy_network"]])
     choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
     ship_snapshot(snapshots / f"step{choice['shipped_step']}.pt", entry["weights"])
     eval_steps, returns = metrics.series("eval_return")

@@ -35,19 +35,31 @@ DEFAULT_EVALUATION_SEED = 10_000  # episode i of an evaluation is reset with see
 
 # a registry entry's network class -> the module that defines it, imported when an entry asks for it: an
 # entry of notebook 02 loads none of the later notebooks' lessons
-NETWORKS = {"QNetwork": "rl_course.network_blocks", "NatureCNN": "rl_course.lessons.dqn_pong",
+NETWORKS = {"QNetwork": "rl_course.networks", "NatureCNN": "rl_course.lessons.dqn_pong",
             "Actor": "rl_course.networks", "PixelActor": "rl_course.networks",
-            "PixelActorCritic": "rl_course.policy_gradients"}
+            "PixelActorCritic": "rl_course.networks"}
 
 
 def make_env(entry: dict, **kwargs) -> gym.Env:
-    """The environment of a registry entry: ``gym.make``, or a course maker (``"atari"``, ...) with its arguments."""
+    """The environment of a registry entry: ``gym.make``, or a course maker (``"atari"``, ...) with its arguments.
+
+    A training reward is named by its lesson's settings (``grass_penalty``: ``GrassPenalty``'s keyword
+    arguments; ``fall_penalty``: ``FallPenalty``'s penalty) and composed here, where the lessons are loaded.
+    """
     env_kwargs = {**entry.get("env_kwargs", {}), **kwargs}
     if entry.get("env_maker") == "atari":
         return make_atari(entry["env_id"], **env_kwargs)
     if entry.get("env_maker") == "carracing":
+        grass_penalty = env_kwargs.pop("grass_penalty", None)
+        if grass_penalty is not None:
+            from rl_course.lessons.td3_carracing import GrassPenalty  # notebook 05's lesson, loaded where it is used
+            env_kwargs["reward_wrapper"] = lambda env: GrassPenalty(env, **grass_penalty)
         return make_carracing(**env_kwargs)
     if entry.get("env_maker") == "bipedal":
+        fall_penalty = env_kwargs.pop("fall_penalty", None)
+        if fall_penalty is not None:
+            from rl_course.lessons.td3_bipedal import FallPenalty  # notebook 06's lesson, loaded where it is used
+            env_kwargs["reward_wrapper"] = lambda env: FallPenalty(env, fall_penalty)
         return make_bipedal(**env_kwargs)
     return gym.make(entry["env_id"], **env_kwargs)
 
@@ -106,16 +118,14 @@ def policy_network(name: str, entry: dict, path: Path) -> torch.nn.Module:
 
 def network_policy(entry: dict, network: torch.nn.Module):
     """``observation -> action``: the actor of a DDPG or TD3 entry, a PPO entry's policy driven greedily (the
-    mean of its Beta, :func:`rl_course.policy_gradients.greedy_action`), greedy on a DQN entry's Q-network."""
+    mean of its Beta, :attr:`rl_course.distributions.BoundedBeta.greedy`), greedy on a DQN entry's Q-network."""
     if entry["algorithm"] in ("ddpg", "td3"):
         from rl_course.lessons.ddpg import deterministic_policy  # notebook 04's lesson, for its entries and later ones
         return deterministic_policy(network)
     if entry["algorithm"] == "ppo":
-        from rl_course.policy_gradients import greedy_action  # notebook 07's, which the earlier entries need not load
-
         def greedy_drive(observation):
             with torch.no_grad():
-                return greedy_action(network.policy(torch.as_tensor(observation).unsqueeze(0)))[0].numpy()
+                return network.policy(torch.as_tensor(observation).unsqueeze(0)).greedy[0].numpy()
         return greedy_drive
 
     def greedy(observation):

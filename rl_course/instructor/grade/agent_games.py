@@ -1,5 +1,5 @@
 """The agent test of notebooks 05 and 06, graded: the weights file handed in beside the notebook, played on
-the test's games by ``python -m rl_course.agent_test`` in a process of its own, as a student can play it."""
+the test's games by ``python -m rl_course.graded_agent`` in a process of its own, as a student can play it."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rl_course.agent_test import AgentTest
+from rl_course.graded_agent import AgentTest
 
 
 def play_submitted(test: AgentTest, folder: Path, time_limit: float) -> tuple[float, str]:
@@ -18,7 +18,7 @@ def play_submitted(test: AgentTest, folder: Path, time_limit: float) -> tuple[fl
     if not path.is_file():
         return 0.0, (f"no {test.weights_file} beside the notebook: its last section saves your agent's actor "
                           "there; hand it in with the notebook")
-    command = [sys.executable, "-m", "rl_course.agent_test", test.notebook, str(path.resolve()), "--json"]
+    command = [sys.executable, "-m", "rl_course.graded_agent", test.notebook, str(path.resolve()), "--json"]
     try:
         played = subprocess.run(command, capture_output=True, text=True, timeout=time_limit)
     except subprocess.TimeoutExpired:

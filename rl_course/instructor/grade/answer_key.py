@@ -20,7 +20,7 @@ from pathlib import Path
 
 import nbformat
 
-from rl_course.agent_test import AGENT_TESTS, AgentTest
+from rl_course.graded_agent import AGENT_TESTS, AgentTest
 from rl_course.instructor import lesson_index, release
 
 

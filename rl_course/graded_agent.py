@@ -4,7 +4,7 @@ Notebooks 05 and 06 end with it, on the student's own agent; the grader plays th
 file a student hands in beside the notebook, and awards the test's points by the mean score. Anyone can
 play them, as the grader does:
 
-    python -m rl_course.agent_test 05_td3_carracing td3_carracing_actor.pt
+    python -m rl_course.graded_agent 05_td3_carracing td3_carracing_actor.pt
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def lab_report(test: AgentTest, games: Evaluation) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m rl_course.agent_test",
+    parser = argparse.ArgumentParser(prog="python -m rl_course.graded_agent",
                                      description="Play a notebook's agent test from a weights file, as the grader.")
     parser.add_argument("notebook", choices=sorted(AGENT_TESTS), help="the notebook whose test to play")
     parser.add_argument("weights", help="the weights file the notebook saved")

@@ -12,15 +12,15 @@ import pytest
 import torch
 from nbformat.v4 import new_markdown_cell, new_notebook
 
-from rl_course import agent_test, pretrained
+from rl_course import graded_agent, pretrained
 from rl_course.evaluation import Evaluation
 from rl_course.instructor import release
 from rl_course.instructor.grade import __main__ as grade_command
 from rl_course.instructor.grade.agent_games import play_submitted
 from tests.test_grade import write
 
-BIPEDAL = agent_test.agent_test("06_td3_bipedal")
-CARRACING = agent_test.agent_test("05_td3_carracing")
+BIPEDAL = graded_agent.agent_test("06_td3_bipedal")
+CARRACING = graded_agent.agent_test("05_td3_carracing")
 
 
 def untrained_actor(test, path, seed=1):
@@ -39,19 +39,19 @@ def test_points_grow_with_the_mean_up_to_full_marks():
 
 
 def test_every_notebook_with_an_agent_test_plays_its_shipped_entry_on_the_recorded_test_seeds():
-    for test in agent_test.AGENT_TESTS.values():
+    for test in graded_agent.AGENT_TESTS.values():
         assert tuple(pretrained.recorded_test(test.entry).seeds) == test.seeds
         assert (release.DEFAULT_SOURCE / f"{test.notebook}.ipynb").is_file()
 
 
 def test_a_notebook_without_an_agent_test_is_named_with_those_that_have_one():
-    with pytest.raises(agent_test.AgentTestError, match="05_td3_carracing, 06_td3_bipedal"):
-        agent_test.agent_test("04_ddpg")
+    with pytest.raises(graded_agent.AgentTestError, match="05_td3_carracing, 06_td3_bipedal"):
+        graded_agent.agent_test("04_ddpg")
 
 
 def test_the_lab_report_lists_each_game_in_frames_then_the_average_and_the_points():
     games = Evaluation(CARRACING.seeds, np.linspace(250, 450, 10), np.full(10, 250))
-    lines = agent_test.lab_report(CARRACING, games).splitlines()
+    lines = graded_agent.lab_report(CARRACING, games).splitlines()
     assert lines[:3] == ["Episode: 1", "\t\tLength: 1000", "\t\t\t\tTotal reward: 250.00"]
     assert lines[-2:] == ["average score: 350.00", "points: 5 of 5"]
     assert len(lines) == 3 * 10 + 2
@@ -67,8 +67,8 @@ def test_a_file_that_cannot_be_played_is_named_in_one_line(tmp_path, content, re
         untrained_actor(CARRACING, path)  # the other notebook's actor
     else:
         path.write_bytes(content)
-    with pytest.raises(agent_test.AgentTestError, match=re.escape(reason)) as error:
-        agent_test.play(BIPEDAL, path)
+    with pytest.raises(graded_agent.AgentTestError, match=re.escape(reason)) as error:
+        graded_agent.play(BIPEDAL, path)
     assert "\n" not in str(error.value)
 
 
@@ -81,11 +81,11 @@ def test_a_notebook_saves_the_actor_that_the_test_then_drives(tmp_path):
             torch.save({"agent": "TD3Agent", "networks": {"actor_net": walker.state_dict()}}, path)
 
     walker = pretrained.load("bipedal-td3").network()
-    path = agent_test.save_policy(Saved(), BIPEDAL, tmp_path)
+    path = graded_agent.save_policy(Saved(), BIPEDAL, tmp_path)
     assert path == tmp_path / "td3_bipedal_actor.pt"
-    games = agent_test.play(BIPEDAL, path, episodes=1, max_steps=30)
+    games = graded_agent.play(BIPEDAL, path, episodes=1, max_steps=30)
     assert games.lengths.tolist() == [30]
-    report = agent_test.lab_report(BIPEDAL, games)
+    report = graded_agent.lab_report(BIPEDAL, games)
     assert report.endswith("(1 of the test's 10 games: no points are counted)")
     assert entry["policy_network"] == "actor_net"
 
