@@ -13,8 +13,6 @@ import cv2
 import gymnasium as gym
 import numpy as np
 
-from rl_course import car_racing
-
 RewardWrapper = Callable[[gym.Env], gym.Env]
 
 
@@ -138,7 +136,7 @@ class CarRacingPreprocessing(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def step(self, action):
         car = self.env.unwrapped
-        skips = isinstance(car, car_racing.CarRacing)  # the course's CarRacing need not draw what the repeat hides
+        skips = hasattr(car, "draw_frames")  # the course's CarRacing need not draw what the repeat hides
         total = 0.0
         for repeat in range(self.action_repeat):
             if skips:
@@ -180,7 +178,7 @@ class BrakeLimit(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
 
 
 def make_carracing(action_repeat: int = 4, stack_size: int = 4, reward_wrapper: RewardWrapper | None = None,
-                   max_brake: float | None = None, env_id: str = car_racing.ENV_ID, frame_size: int = 64,
+                   max_brake: float | None = None, env_id: str | None = None, frame_size: int = 64,
                    **make_kwargs) -> gym.Env:
     """CarRacing-v3 as the TD3 lab's agent sees it: 64x64 grayscale frames without the dashboard, each
     action repeated ``action_repeat`` times, stacks of ``stack_size`` frames ``(k, 64, 64)`` uint8.
@@ -188,13 +186,17 @@ def make_carracing(action_repeat: int = 4, stack_size: int = 4, reward_wrapper: 
     ``reward_wrapper``: ``env -> env`` with a custom reward to train on, applied per frame, under the action
     repeat (notebook 05's ``GrassPenalty``, say); ``None`` keeps the task's own reward, for evaluation.
     ``max_brake``: ``BrakeLimit``'s cap on the brake; ``None`` keeps the full [0, 1].
-    ``env_id``: the course's CarRacing (``rl_course.car_racing``), or gymnasium's own ``"CarRacing-v3"``,
-    which draws the same frames, slower. ``continuous=False`` (passed to ``gym.make``) gives CarRacing's
-    five discrete actions (nothing, right, left, gas, brake), for DQN; ``frame_size`` 84 the Nature CNN's frames.
+    ``env_id``: ``None`` for the course's CarRacing (``rl_course.car_racing``), or gymnasium's own
+    ``"CarRacing-v3"``, which draws the same frames, slower. ``continuous=False`` (passed to ``gym.make``) gives
+    CarRacing's five discrete actions (nothing, right, left, gas, brake), for DQN; ``frame_size`` 84 the Nature
+    CNN's frames.
     """
     if max_brake is not None and make_kwargs.get("continuous") is False:
         raise ValueError("max_brake caps a continuous brake; CarRacing's discrete actions brake at 0.8: "
                          "drop max_brake with continuous=False")
+    if env_id is None:
+        from rl_course import car_racing  # Box2D: loaded where a car is made, not by the earlier notebooks' imports
+        env_id = car_racing.ENV_ID
     env = gym.make(env_id, **make_kwargs)
     if max_brake is not None:
         env = BrakeLimit(env, max_brake)

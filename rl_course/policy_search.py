@@ -68,14 +68,15 @@ def cross_entropy_method(env: gym.Env, iterations: int, population: int, elite_f
     result = CEMResult(mean, std)
     for iteration in range(iterations):
         members = mean + std * rng.standard_normal((population, n_parameters))
-        first = seed + iteration * (population + 1)  # the members' tracks, then the mean's: no seed played twice
+        first = seed + iteration * population
         scores = np.array([episode_return(env, linear_policy(member), first + k) for k, member in enumerate(members)])
         elite_mean, elite_std = elite_update(members, scores, elite_fraction)
         mean, std = elite_mean, elite_std + extra_std / (iteration + 1)
         n_elite = max(1, round(elite_fraction * population))
         result.population_scores.append(float(scores.mean()))
         result.elite_scores.append(float(np.sort(scores)[-n_elite:].mean()))
-        result.mean_scores.append(episode_return(env, linear_policy(mean), first + population))
+        # the mean's episodes after every member's: no seed is played twice
+        result.mean_scores.append(episode_return(env, linear_policy(mean), seed + iterations * population + iteration))
     result.mean, result.std = mean, std
     return result
 

@@ -89,9 +89,9 @@ def ppo_update(actor_critic: nn.Module, optimizer: torch.optim.Optimizer, rollou
             policy_loss = clipped_surrogate_loss(log_probs, old_log_probs[rows], normalised(advantages[rows]), clip)
             value_loss = F.mse_loss(values, returns[rows])
             entropy = distribution.entropy().mean()
-            loss = policy_loss + value_coef * value_loss - entropy_coef * entropy
+            whole_loss = policy_loss + value_coef * value_loss - entropy_coef * entropy
             optimizer.zero_grad()
-            loss.backward()
+            whole_loss.backward()
             nn.utils.clip_grad_norm_(actor_critic.parameters(), max_grad_norm)
             optimizer.step()
             with torch.no_grad():

@@ -369,8 +369,10 @@ def test_td3_noise_decays_over_the_last_part_of_the_run_episode_by_episode():
     set_sigma = agent.noise.set_sigma
     agent.noise.set_sigma = lambda sigma: (set_sigma(sigma), sigmas.append((agent.total_time_step, sigma)))
     agent.train(1000, warmup_steps=100, progress=False)
-    assert [step for step, _ in sigmas] == [0, 200, 400, 600, 800, 1000]
-    assert [sigma for _, sigma in sigmas] == pytest.approx([0.1, 0.1, 0.1, 0.084, 0.052, 0.02])
+    assert [step for step, _ in sigmas] == [0, 200, 400, 600, 800]  # each episode played, as it starts
+    assert [sigma for _, sigma in sigmas] == pytest.approx([0.1, 0.1, 0.1, 0.084, 0.052])
+    agent.train(1200, warmup_steps=100, progress=False)  # the next one starts with the next call, at the end's sigma
+    assert sigmas[5:] == [(1000, pytest.approx(0.02))]
     with pytest.raises(ValueError, match="needs both noise_sigma_end and noise_decay_from"):
         td3.build_td3_agent(gym.make("Pendulum-v1"), small_td3_hyperparameters(noise_sigma_end=0.02), 1000, seed=0)
 

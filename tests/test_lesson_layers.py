@@ -62,3 +62,9 @@ def test_importing_rl_course_loads_no_checks_no_box2d_and_no_optimiser_hook():
 def test_a_lesson_module_and_what_its_notebook_imports_and_checks_load_no_later_lessons(k):
     loaded = loaded_after(f"import {lesson_index.lesson_module(STEMS[k])}\n{notebook_imports_and_checks(NOTEBOOKS[k])}")
     assert later_lessons(loaded["modules"], k) == [], f"{STEMS[k]}'s lessons or imports load a later notebook's"
+
+
+@pytest.mark.parametrize("k", range(4), ids=STEMS[:4])
+def test_the_notebooks_before_the_car_and_the_walker_load_no_box2d(k):
+    # where Box2D has no wheel (Linux on ARM), notebooks 01 to 04 still run: README, "Supported platforms"
+    assert not loaded_after(notebook_imports_and_checks(NOTEBOOKS[k]))["box2d"], STEMS[k]

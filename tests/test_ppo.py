@@ -236,7 +236,8 @@ def test_a_rollout_scores_the_draws_it_stored_not_actions_stretched_and_read_bac
     distribution = ppo.actor_critic.policy(rollout.observations[:, 0])
     with torch.no_grad():
         torch.testing.assert_close(distribution.draw_log_prob(rollout.draws[:, 0]), rollout.log_probs[:, 0])
-    beta = BoundedBeta(torch.full((1000, 1), 2.0), torch.full((1000, 1), 3.0), torch.tensor([-1.0]), torch.tensor([0.2]))
+    alpha, beta = torch.full((1000, 1), 2.0), torch.full((1000, 1), 3.0)
+    beta = BoundedBeta(alpha, beta, torch.tensor([-1.0]), torch.tensor([0.2]))
     draws = torch.rand(1000, 1, generator=torch.Generator().manual_seed(0))
     read_back = (beta.action_of(draws) - beta.low) / beta.width  # float32's rounding: not always the draw itself
     assert (read_back != draws).any()
