@@ -289,7 +289,7 @@ def test_each_student_gets_a_feedback_file_per_notebook_with_every_check_part(ti
     assert sorted(path.parent.name for path in feedback.glob("*/*.md")) == sorted(
         {row[0] for row in tiny_class["table"][1:]})  # every student
     text = (feedback / "class_writer" / "classes.md").read_text(encoding="utf-8")
-    assert text.startswith("# classes.ipynb: feedback for class_writer\n\n**Checks: 2 of 2 points.**")
+    assert text.startswith("# classes.ipynb: feedback for class_writer\n\n**2 of 2 points**: the checks 2 of 2.")
     assert "- `fall_penalty`, visible part: passed, 1/1" in text
     assert "- `fall_penalty`, hidden part: passed, 1/1" in text
     stopped = (feedback / "endless_loop" / "lesson.md").read_text(encoding="utf-8")
@@ -359,20 +359,63 @@ def test_answers_to_questions_are_listed_to_grade_by_hand(tmp_path, capsys):
     with open(out, newline="", encoding="utf-8") as file:
         table = list(csv.reader(file))[1:]
     assert table == [
-        ["blank", "lesson.ipynb", "question_1", "by hand", "no answer", "", "1", ""],
-        ["blank", "lesson.ipynb", "question_2", "by hand", "no answer", "", "2", ""],
-        ["blank", "", "total", "", "", "0", "0", "2 answers (3 points) to grade by hand"],
+        ["blank", "lesson.ipynb", "question_1", "by hand", "no answer", "0", "1", ""],
+        ["blank", "lesson.ipynb", "question_2", "by hand", "no answer", "0", "2", ""],
+        ["blank", "", "total", "", "", "0", "3", ""],
         ["curious", "lesson.ipynb", "question_1", "by hand", "to grade", "", "1",
          "It finds the actions that greed\nwould never try."],
-        ["curious", "lesson.ipynb", "question_2", "by hand", "no answer", "", "2", ""],
-        ["curious", "", "total", "", "", "0", "0", "2 answers (3 points) to grade by hand"]]
+        ["curious", "lesson.ipynb", "question_2", "by hand", "no answer", "0", "2", ""],
+        ["curious", "", "total", "", "", "0", "3", "1 answer (1 point) to grade by hand"]]
     printed = capsys.readouterr().out
     assert "lesson.ipynb  question_1  by hand  1/2 answered" in printed
-    assert "curious  0/0    lesson.ipynb 0/0  2 answers (3 points) to grade by hand" in printed
+    assert "curious  0/3    lesson.ipynb 0/3  1 answer (1 point) to grade by hand" in printed
     feedback = (tmp_path / "feedback" / "curious" / "lesson.md").read_text(encoding="utf-8")
-    assert "The questions, 3 points more, are graded by hand." in feedback
-    assert ("### question_1 (1 point)\n\n> It finds the actions that greed\n> would never try.\n\n"
-            "### question_2 (2 points)\n\n*No answer.*") in feedback
+    assert "the questions 0 of 3 (1 answer (1 point) to grade by hand)." in feedback
+    assert ("### question_1 (1 point): still to grade\n\n> It finds the actions that greed\n> would never try.\n\n"
+            "### question_2 (2 points): 0 of 2\n\n*No answer.*") in feedback
+
+
+def test_hand_grades_survive_a_regrade_and_count_in_the_totals_and_the_feedback(tmp_path):
+    lesson = question_lesson()
+    write(lesson, tmp_path / "instructor" / "lesson.ipynb")
+    written = release.student_notebook(lesson, "lesson.ipynb")
+    written.cells[1].source = "Greed never tries them."
+    write(written, tmp_path / "class" / "curious" / "lesson.ipynb")
+    command = [str(tmp_path / "class"), "--instructor", str(tmp_path / "instructor"), "--out", str(tmp_path / "g.csv")]
+    grade_command.main(command)
+    hand = tmp_path / "hand_grades.csv"
+    with open(hand, newline="", encoding="utf-8") as file:
+        rows = list(csv.DictReader(file))
+    assert [(row["student"], row["question"], row["points"], row["answer"]) for row in rows] == [
+        ("curious", "question_1", "", "Greed never tries them.")]
+    rows[0]["points"], rows[0]["comment"] = "1", "Right: exploration."
+    with open(hand, "w", newline="", encoding="utf-8") as file:  # the instructor fills in the points
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    written.cells[3].source = "A second answer, after the first grading."  # a resubmission answers question 2
+    write(written, tmp_path / "class" / "curious" / "lesson.ipynb")
+    grade_command.main(command)  # the regrade
+    with open(tmp_path / "g.csv", newline="", encoding="utf-8") as file:
+        table = {row[2]: row for row in csv.reader(file)}
+    assert table["question_1"][4:8] == ["graded", "1", "1", "your comment: Right: exploration.; the answer: Greed "
+                                                            "never tries them."]
+    assert table["question_2"][4:6] == ["to grade", ""]
+    assert table["total"][5:8] == ["1", "3", "1 answer (2 points) to grade by hand"]
+    with open(hand, newline="", encoding="utf-8") as file:
+        kept = list(csv.DictReader(file))
+    assert [(row["question"], row["points"], row["comment"]) for row in kept] == [
+        ("question_1", "1", "Right: exploration."), ("question_2", "", "")]  # the instructor's points kept
+    feedback = (tmp_path / "feedback" / "curious" / "lesson.md").read_text(encoding="utf-8")
+    assert "**1 of 3 points**" in feedback and "### question_1 (1 point): 1 of 1" in feedback
+    assert "Right: exploration." in feedback
+    kept[0]["points"] = "5"  # more than the question's points: refused before anything is graded
+    with open(hand, "w", newline="", encoding="utf-8") as file:
+        writer = csv.DictWriter(file, fieldnames=list(kept[0]))
+        writer.writeheader()
+        writer.writerows(kept)
+    with pytest.raises(SystemExit):
+        grade_command.main(command)
 
 
 # ----------------------------------------------------------------- notebook 01, through the Python API
@@ -432,9 +475,9 @@ def test_notebook_01_class_gets_exactly_the_expected_grades(graded_01):
             expected.append((student, "01_qlearning.ipynb", name, part, "yes" if message is None else "no",
                              worth if message is None else "0", worth, message or ""))
         for question, most in (("question_1", "2"), ("question_2", "3"), ("question_3", "2"), ("question_4", "1")):
-            expected.append((student, "01_qlearning.ipynb", question, "by hand", "no answer", "", most, ""))
+            expected.append((student, "01_qlearning.ipynb", question, "by hand", "no answer", "0", most, ""))
         total = {"correct": "14", "mistakes": "1"}[student]
-        expected.append((student, "", "total", "", "", total, "14", "4 answers (8 points) to grade by hand"))
+        expected.append((student, "", "total", "", "", total, "22", ""))  # out of every point, the questions' too
     assert report.rows(graded_01) == expected
 
 

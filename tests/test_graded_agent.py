@@ -6,6 +6,7 @@ actor none, a missing or unplayable file none with its reason, in the grades and
 import csv
 import importlib
 import re
+from datetime import datetime
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from rl_course.evaluation import Evaluation
 from rl_course.instructor import release
 from rl_course.instructor.grade import __main__ as grade_command
 from rl_course.instructor.grade.agent_games import play_submitted
+from rl_course.instructor.grade.collect import HandedIn, Submission
 from tests.test_grade import write
 
 BIPEDAL = graded_agent.agent_test("06_td3_bipedal")
@@ -99,6 +101,12 @@ def lesson_06():
             "grade": True, "solution": True, "locked": False, "points": 1, "grade_id": "question_1"}})])
 
 
+def hand_in(folder):
+    """The files in ``folder`` handed in by one student, as the grader's collect stage gives them."""
+    files = tuple(HandedIn(folder.name, path.name, path, True, datetime.now()) for path in folder.iterdir())
+    return Submission(folder.name, folder / "notebook.ipynb", files=files)
+
+
 @pytest.fixture(scope="module")
 def walker_class(tmp_path_factory):
     root = tmp_path_factory.mktemp("walkers")
@@ -122,25 +130,25 @@ def test_the_shipped_walker_earns_full_marks_and_a_missing_file_none_with_its_re
     assert shipped[3:7] == ["played", "yes", "5", "5"]
     assert shipped[7].startswith("mean 325.") and shipped[7].endswith("5 of 5 points, full marks at a mean of 300")
     assert rows["missing", "agent_test"][3:8] == [
-        "played", "no", "0", "5", "no td3_bipedal_actor.pt beside the notebook: its last section saves your agent's "
-        "actor there; hand it in with the notebook"]
-    assert rows["shipped", "total"][5:7] == ["5", "5"] and rows["missing", "total"][5:7] == ["0", "5"]
+        "played", "no", "0", "5", "no td3_bipedal_actor.pt handed in with the notebook: its last section saves your "
+        "agent's actor there; hand it in with the notebook"]
+    assert rows["shipped", "total"][5:7] == ["5", "6"] and rows["missing", "total"][5:7] == ["0", "6"]  # + a question
 
 
 def test_an_untrained_walker_earns_no_points_and_a_garbled_file_none_with_its_reason(tmp_path):
     (tmp_path / "untrained").mkdir()
     untrained_actor(BIPEDAL, tmp_path / "untrained" / BIPEDAL.weights_file)
-    points, message = play_submitted(BIPEDAL, tmp_path / "untrained", 300)
+    points, message = play_submitted(BIPEDAL, hand_in(tmp_path / "untrained"), 300)
     assert points == 0 and message.startswith("mean -11") and "0 of 5 points" in message, message
     (tmp_path / "garbled").mkdir()
     (tmp_path / "garbled" / BIPEDAL.weights_file).write_bytes(b"not a torch file")
-    points, message = play_submitted(BIPEDAL, tmp_path / "garbled", 300)
+    points, message = play_submitted(BIPEDAL, hand_in(tmp_path / "garbled"), 300)
     assert points == 0 and message.startswith("td3_bipedal_actor.pt cannot be played: ") and "garbled" in message
 
 
 def test_the_feedback_file_shows_the_games_played(walker_class):
     text = (walker_class["root"] / "feedback" / "shipped" / "06_td3_bipedal.md").read_text(encoding="utf-8")
-    assert "**Checks: 5 of 5 points.**" in text
+    assert "the checks and the agent test 5 of 5" in text
     assert "- `agent_test`, played: passed, 5/5. mean 325." in text
 
 
@@ -150,6 +158,6 @@ def test_the_shipped_car_earns_full_marks_and_an_untrained_one_none(tmp_path):
     (tmp_path / "shipped" / CARRACING.weights_file).write_bytes((pretrained.FOLDER / "carracing-td3.pt").read_bytes())
     (tmp_path / "untrained").mkdir()
     untrained_actor(CARRACING, tmp_path / "untrained" / CARRACING.weights_file)
-    assert play_submitted(CARRACING, tmp_path / "shipped", 600)[0] == 5
-    points, message = play_submitted(CARRACING, tmp_path / "untrained", 600)
+    assert play_submitted(CARRACING, hand_in(tmp_path / "shipped"), 600)[0] == 5
+    points, message = play_submitted(CARRACING, hand_in(tmp_path / "untrained"), 600)
     assert points == 0 and message.startswith("mean -"), message

@@ -1,7 +1,8 @@
 """The lessons: which function or class each notebook's TODO cells define, and the lesson module that holds
 the library's reference of each.
 
-The release, the student edition of the library and the grader all read this one index. A TODO cell
+The release, the student edition of the library and the grader all read this one index, and the one stamp
+of a notebook's release (:func:`edition_stamp`). A TODO cell
 is a code cell with a ``### BEGIN SOLUTION`` region; its lessons are the top-level functions and
 classes it defines. Notebook ``NN_name``'s lessons live in ``rl_course/lessons/name.py``, which
 defines those and nothing else (a test holds each module to its notebook).
@@ -11,7 +12,9 @@ from __future__ import annotations
 
 import ast
 import functools
+import hashlib
 import importlib
+import json
 from pathlib import Path
 
 import nbformat
@@ -25,6 +28,19 @@ SOLUTION_MARKER = "### BEGIN SOLUTION"
 
 def is_todo_cell(cell) -> bool:
     return cell.cell_type == "code" and SOLUTION_MARKER in cell.source
+
+
+def edition_stamp(notebook) -> str:
+    """The release of a notebook that grading depends on, as a short hash: its code cells (ids and sources,
+    solutions and hidden tests included) and its graded cells' nbgrader metadata; prose and outputs do not count.
+    The release writes it into the student edition; the grader compares it with the notebook it grades against."""
+    digest = hashlib.sha256()
+    for cell in notebook.cells:
+        grading = cell.get("metadata", {}).get("nbgrader", {})
+        if cell.cell_type == "code" or grading:
+            source = cell.source if cell.cell_type == "code" else ""
+            digest.update(json.dumps([cell.get("id"), cell.cell_type, source, grading], sort_keys=True).encode())
+    return digest.hexdigest()[:12]
 
 
 def todo_definitions(notebook) -> list[str]:

@@ -12,7 +12,9 @@ notebook) becomes a line for the student's own answer. Outputs are cleared from 
 what the solutions produce; the outputs before it (setup, environment tours)
 are kept. Each edition records the instructor notebook it comes from in its
 metadata (``rl_course.notebook``), so that ``python -m rl_course.instructor.grade`` can
-match a submission to its answer key even when the student renamed the file.
+match a submission to its answer key even when the student renamed the file, and the release of it
+(``rl_course.edition``, :func:`~rl_course.instructor.lesson_index.edition_stamp`), so that the grader can say
+when a submission was made from another release than the one it grades against.
 The library's student edition, without solutions, goes to ``package/``
 beside the notebooks, and its wheel beside them, the one file a student installs
 (``rl_course.instructor.student_package``).
@@ -28,7 +30,7 @@ from pathlib import Path
 import nbformat
 
 from rl_course.instructor import student_package
-from rl_course.instructor.lesson_index import is_todo_cell
+from rl_course.instructor.lesson_index import edition_stamp, is_todo_cell
 
 MARKERS = {"SOLUTION": ("### BEGIN SOLUTION", "### END SOLUTION"),
            "HIDDEN TESTS": ("### BEGIN HIDDEN TESTS", "### END HIDDEN TESTS"),
@@ -115,7 +117,7 @@ def student_notebook(notebook, name: str):
     """The student edition of one instructor notebook (a new object; the input is untouched)."""
     edition = copy.deepcopy(notebook)
     edition.metadata.pop("widgets", None)  # widget state belongs to the cleared outputs
-    edition.metadata["rl_course"] = {"notebook": name}
+    edition.metadata["rl_course"] = {"notebook": name, "edition": edition_stamp(notebook)}
     past_first_todo = False
     for index, cell in enumerate(edition.cells):
         if cell.cell_type == "markdown":

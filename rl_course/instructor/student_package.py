@@ -32,7 +32,7 @@ import nbformat
 
 from rl_course.checks import _key
 from rl_course.instructor import lesson_index
-from rl_course.instructor.lesson_index import LIBRARY, lesson_names, reference
+from rl_course.instructor.lesson_index import LIBRARY, edition_stamp, lesson_names, reference
 
 TESTING_SECTION = "# Testing the course"  # environment.txt's pins from this line on are the instructor's, not students'
 README = """# rl-course, student edition
@@ -58,6 +58,18 @@ def stand_in_module(path: Path, lessons: dict[str, str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+RELEASE_FILE = "release.json"  # in the student package: the release it was built from
+
+
+def release_stamp(notebooks: list[Path]) -> dict:
+    """What the student edition was released from: the course's commit (where it is a git checkout) and the
+    edition stamp of each notebook, as the release writes them into the student notebooks."""
+    done = subprocess.run(["git", "-C", str(LIBRARY.parent), "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True, check=False)
+    return {"commit": done.stdout.strip() if done.returncode == 0 else None,
+            "editions": {path.name: edition_stamp(nbformat.read(path, as_version=4)) for path in notebooks}}
+
+
 def left_out(relative: Path) -> bool:
     """Whether the library file at ``relative`` stays out of the student edition: the instructor's folder."""
     return relative.parts[0] == "instructor" or "__pycache__" in relative.parts
@@ -80,13 +92,15 @@ def write_package(notebooks: list[Path], out: Path) -> Path:
         else:
             shutil.copyfile(path, target)
     (package / "checks" / _key.RECORDED_KEY.name).write_bytes(pickle.dumps(recorded_answers(notebooks)))
+    (package / RELEASE_FILE).write_text(json.dumps(release_stamp(notebooks), indent=1) + "\n", encoding="utf-8")
     pyproject = (LIBRARY.parent / "pyproject.toml").read_text(encoding="utf-8")
     # the course's tests stay behind: drop their table (up to the next table, or the end)
     pyproject = re.sub(r"\n\[tool\.pytest\.ini_options\]\n(?:(?!\n\[).)*", "", pyproject, flags=re.DOTALL)
     pyproject = re.sub(r"^# The pinned versions.*?\n^dependencies = \[.*?\]\n", pinned_dependencies(pyproject),
                        pyproject, count=1, flags=re.DOTALL | re.MULTILINE)
-    (out / "pyproject.toml").write_text(pyproject.replace('"rl_course.pretrained" = ', '"rl_course.checks" = '
-                                                          '["recorded_key.pkl"]\n"rl_course.pretrained" = '))
+    package_data = f'"rl_course" = ["{RELEASE_FILE}"]\n"rl_course.checks" = ["recorded_key.pkl"]\n'
+    (out / "pyproject.toml").write_text(pyproject.replace('"rl_course.pretrained" = ',
+                                                          package_data + '"rl_course.pretrained" = '))
     (out / "README.md").write_text(README)
     return package
 

@@ -1,6 +1,14 @@
 """Grade student submissions with the visible and the hidden checks.
 
     python -m rl_course.instructor.grade submissions/ --out grades.csv
+    python -m rl_course.instructor.grade canvas-download.zip --roster students.csv --deadline 2027-01-15T23:59 \
+        --out grades.csv
+
+A class passes through grading in one direction: collect (``collect``: a platform's download, a zip of it or
+one folder per student -> one submission per student and notebook; the roster, the deadline) -> run
+(``execute``: each notebook in its guarded kernel) -> play (``agent_games``) -> score (the checks' points, the
+agent test's, the hand grades merged from their own file, ``hand_grades``) -> report (``report``: the grades
+CSV, the feedback files).
 
 Each submitted notebook is matched to its instructor notebook (the answer
 key), checked for deleted or reordered cells, and run in a fresh kernel in a
@@ -26,16 +34,16 @@ import shutil
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from datetime import datetime, timedelta
 from pathlib import Path
 
 from rl_course.instructor.grade.agent_games import play_submitted
 from rl_course.instructor.grade.answer_key import AnswerKey, instructor_notebooks, read_answer_key
+from rl_course.instructor.grade.collect import Submission, collect, lateness, student_key
 from rl_course.instructor.grade.execute import prepare_user_caches, run_steps
 from rl_course.instructor.grade.submission import (
     NotGradable,
-    Submission,
     check_cells_kept,
-    find_submissions,
     matching_name,
     read_json,
     read_notebook,
@@ -61,52 +69,75 @@ class Grade:
     message: str  # why it failed ("" when it passed)
 
 
-@dataclass(frozen=True)
+@dataclass
 class Answer:
-    """One student's answer to a question, for the instructor to grade by hand."""
+    """One student's answer to a question, graded by hand (``hand_grades``)."""
 
     question: str  # the answer cell's grade_id
     max_points: float
     text: str  # what the student wrote; "" when the cell still holds the workbook's placeholder or is gone
+    points: float | None = None  # what the instructor gave it; None while it is still to grade
+    comment: str = ""  # the instructor's comment, for the feedback file
+    changed: bool = False  # the answer changed after its points were entered
+
+    @property
+    def earned(self) -> float:
+        return self.points or 0.0
 
 
 @dataclass
 class GradedNotebook:
-    """All grades of one student on one notebook, the answers to grade by hand, and the problems of the
-    notebook as a whole. ``points`` and ``max_points`` count the checks only."""
+    """All grades of one student on one notebook, the answers graded by hand, and the problems of the notebook
+    as a whole. ``points`` and ``max_points`` count every part: checks, agent test and questions (an answer still
+    to grade counts 0 until it is graded)."""
 
     student: str
     notebook: str  # the instructor notebook's name, or the submitted file's when none matches
     grades: list[Grade] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     answers: list[Answer] = field(default_factory=list)
+    handed_in: datetime | None = None  # when, by the platform or the file's time; None when not handed in
+    late_by: timedelta | None = None  # how late against the deadline (0: late by the platform's mark only)
 
     @property
     def points(self) -> float:
-        return sum(grade.points for grade in self.grades)
+        return sum(grade.points for grade in self.grades) + sum(answer.earned for answer in self.answers)
 
     @property
     def max_points(self) -> float:
-        return sum(grade.max_points for grade in self.grades)
+        return sum(grade.max_points for grade in self.grades) + sum(answer.max_points for answer in self.answers)
+
+    @property
+    def check_points(self) -> tuple[float, float]:
+        """The points of the checks and the agent test (the parts the grader scores), earned and possible."""
+        return sum(grade.points for grade in self.grades), sum(grade.max_points for grade in self.grades)
 
 
 AGENT_TEST = "agent_test"  # the check name of the agent test's row
 
 
-def not_graded(student: str, key: AnswerKey, reason: str) -> GradedNotebook:
-    """Every check of ``key``, and its agent test, failed for ``reason``."""
+NOT_HANDED_IN = "not handed in"
+
+
+def not_graded(student: str, key: AnswerKey, reason: str, answers: list[Answer] | None = None) -> GradedNotebook:
+    """Every check of ``key``, and its agent test, failed for ``reason``; ``answers`` (default: none) kept."""
     grades = [Grade(student, key.name, check.name, check.part, False, 0.0, check.points, f"not graded: {reason}")
               for check in key.checks]
     if key.agent_test:
         grades.append(Grade(student, key.name, AGENT_TEST, "played", False, 0.0, key.agent_test.points,
                             f"not graded: {reason}"))
-    return GradedNotebook(student, key.name, grades, [reason])
+    return GradedNotebook(student, key.name, grades, [reason], answers or [])
+
+
+def not_handed_in(student: str, key: AnswerKey) -> GradedNotebook:
+    """A listed student's row for a notebook they did not hand in: every part 0, its questions unanswered."""
+    return not_graded(student, key, NOT_HANDED_IN, [Answer(q.name, q.points, "") for q in key.questions])
 
 
 def agent_test_grade(submission: Submission, key: AnswerKey, time_limit: float) -> Grade:
-    """The agent test's row: the weights file beside the submitted notebook, played."""
+    """The agent test's row: the weights file handed in with the notebook, played."""
     test = key.agent_test
-    points, message = play_submitted(test, submission.path.parent, time_limit)
+    points, message = play_submitted(test, submission, time_limit)
     return Grade(submission.student, key.name, AGENT_TEST, "played", points == test.points, points, test.points,
                  message)
 
@@ -131,7 +162,22 @@ def grade_one(submission: Submission, key: AnswerKey, raw: dict, denied_reads: l
     if key.agent_test and not any(grade.check == AGENT_TEST for grade in graded.grades):  # not_graded has its row
         graded.grades.append(agent_test_grade(submission, key, time_limit))
     graded.answers = written_answers(raw, key)
+    graded.notes += release_notes(raw, key)
     return graded
+
+
+def release_notes(raw: dict, key: AnswerKey) -> list[str]:
+    """What the grader says when a submission was made from another release of the notebook than the one it
+    grades against (the release's edition stamp, ``lesson_index.edition_stamp``)."""
+    made_from = ((raw.get("metadata") or {}).get("rl_course") or {}).get("edition")
+    if made_from == key.edition:
+        return []
+    if made_from is None:
+        return [f"carries no release stamp: it was not made from this release of {key.name} (edition "
+                f"{key.edition}); its cells are matched to it by id"]
+    return [f"made from another release of {key.name} (edition {made_from}) than the one graded against "
+            f"({key.edition}): its cells are matched by id; where cells are missing, grade with --instructor "
+            "set to the notebooks of the release the class worked from"]
 
 
 def run_checks(submission: Submission, key: AnswerKey, raw: dict, denied_reads: list[Path],
@@ -172,31 +218,68 @@ def match(submissions: list[Submission], names: list[str]):
         except NotGradable as reason:
             unreadable = str(reason)
         try:
-            name = matching_name(submission.path, raw, names)
+            name = matching_name(Path(submission.name), raw, names)
         except NotGradable as reason:
-            unmatched.append(GradedNotebook(submission.student, submission.path.name, [], [unreadable or str(reason)]))
+            unmatched.append(GradedNotebook(submission.student, submission.name, [], [unreadable or str(reason)]))
             continue
         groups.setdefault((submission.student, name), []).append((submission, raw, unreadable))
     return groups, unmatched
 
 
 def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_LIMIT,
-          progress=lambda message: None, jobs: int = DEFAULT_JOBS) -> list[GradedNotebook]:
-    """Grade every notebook found under ``paths`` against the answer keys in ``instructor``.
+          progress=lambda message: None, jobs: int = DEFAULT_JOBS, names: str | None = None,
+          roster: list[str] | None = None, deadline: datetime | None = None) -> list[GradedNotebook]:
+    """Grade every notebook handed in under ``paths`` against the answer keys in ``instructor``.
 
     Args:
-        paths: notebooks, or folders searched for them; a notebook's folder names its student.
+        paths: platform downloads (folders or their zips), folders of one folder per student, or notebooks.
         instructor: the folder of the instructor notebooks (the answer keys).
         time_limit: seconds each submission may run, its checks included.
         progress: told, in words, which submission starts running.
         jobs: how many submissions run at once, each in its own kernel.
+        names: a regular expression whose group ``student`` names the student of each file
+            (:mod:`~rl_course.instructor.grade.collect`); default: the platforms' layouts and one folder per student.
+        roster: every student of the class: each gets a row for every notebook the class handed in (0, "not
+            handed in", where theirs is missing), and a hand-in from no one listed is marked so.
+        deadline: hand-ins after it are marked late, by how much (the platform's time, else the file's).
     """
     notebooks = instructor_notebooks(instructor)
-    submissions = find_submissions(paths)
+    with tempfile.TemporaryDirectory(prefix="rl_course_collect_") as unpacked:
+        collected = collect(paths, Path(unpacked), names)
+        graded = _grade_collected(collected.submissions, notebooks, time_limit, progress, jobs, deadline)
+        graded += [GradedNotebook("(no student)", path.name, [], [
+            f"{path.name}: no layout names its student; grade with --names REGEX, a regular expression whose group "
+            "(?P<student>...) does"]) for path in collected.unnamed if path.suffix in (".ipynb", ".pt")]
+    if roster is not None:
+        graded = with_roster(graded, roster, notebooks)
+    return sorted(graded, key=lambda g: (student_key(g.student), g.notebook))
+
+
+def with_roster(graded: list[GradedNotebook], roster: list[str], notebooks: dict[str, Path]) -> list[GradedNotebook]:
+    """Every listed student a row for each notebook the class handed in (named as the roster names them); the
+    hand-ins of students not listed marked so."""
+    listed = {student_key(name): name for name in roster}
+    handed = {(student_key(notebook.student), notebook.notebook) for notebook in graded}
+    for notebook in graded:
+        if student_key(notebook.student) in listed:
+            notebook.student = listed[student_key(notebook.student)]
+        else:
+            notebook.notes.append("not on the roster: a student missing from it, or a name spelt otherwise there")
+    keys = {}
+    for name in sorted({notebook.notebook for notebook in graded if notebook.notebook in notebooks}):
+        keys[name] = read_answer_key(notebooks[name])
+    for key_name, name in listed.items():
+        graded += [not_handed_in(name, key) for notebook, key in keys.items() if (key_name, notebook) not in handed]
+    return graded
+
+
+def _grade_collected(submissions: list[Submission], notebooks: dict[str, Path], time_limit: float, progress,
+                     jobs: int, deadline: datetime | None) -> list[GradedNotebook]:
     groups, graded = match(submissions, list(notebooks))
     denied_reads = [*notebooks.values(), *(submission.path.resolve() for submission in submissions)]
     keys: dict[str, AnswerKey | str] = {}  # an answer key, or why its notebook cannot be read
     runs = []  # (submission, its answer key, its JSON): the submissions that run in a kernel
+    when: dict[tuple[str, str], tuple] = {}  # (student, notebook) -> (handed in at, late by)
     for (student, name), candidates in groups.items():
         if name not in keys:
             try:
@@ -205,10 +288,12 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
                 keys[name] = f"the instructor notebook {name} cannot be read: {type(error).__name__}: {error}"
         key = keys[name]
         submission, raw, unreadable = candidates[0]
+        if len(candidates) == 1:
+            when[student, name] = submission.at, lateness(submission, deadline)
         if isinstance(key, str):
             graded.append(GradedNotebook(student, name, [], [key]))
         elif len(candidates) > 1:
-            files = ", ".join(candidate.path.name for candidate, _, _ in candidates)
+            files = ", ".join(candidate.name for candidate, _, _ in candidates)
             graded.append(not_graded(student, key, f"{len(candidates)} submissions answer {name} ({files}); keep one"))
         elif unreadable:
             graded.append(not_graded(student, key, unreadable))
@@ -219,14 +304,16 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
             runs.append((submission, key, raw))
 
     def run(submission: Submission, key: AnswerKey, raw: dict) -> GradedNotebook:
-        progress(f"grading {submission.student}/{submission.path.name}")
+        progress(f"grading {submission.student}/{submission.name}")
         try:
             return grade_one(submission, key, raw, denied_reads, time_limit)
         except Exception as error:  # a defect of the grader's shows in this row, and the class is still graded
             return not_graded(submission.student, key, f"grading failed: {type(error).__name__}: {error}")
 
-    if runs:
+    if runs and any(key.checks for _, key, _ in runs):
         prepare_user_caches()
     with ThreadPoolExecutor(max_workers=jobs) as pool:  # threads wait; the kernels do the work
         graded += pool.map(lambda job: run(*job), runs)
-    return sorted(graded, key=lambda g: (g.student, g.notebook))
+    for notebook in graded:
+        notebook.handed_in, notebook.late_by = when.get((notebook.student, notebook.notebook), (None, None))
+    return graded

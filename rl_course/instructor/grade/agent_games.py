@@ -6,18 +6,25 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 from rl_course.graded_agent import AgentTest
+from rl_course.instructor.grade.collect import Submission
 
 
-def play_submitted(test: AgentTest, folder: Path, time_limit: float) -> tuple[float, str]:
-    """``(points, message)`` of the file ``test.weights_file`` in ``folder``; a file that is missing,
+def play_submitted(test: AgentTest, submission: Submission, time_limit: float) -> tuple[float, str]:
+    """``(points, message)`` of the weights file ``test.weights_file`` handed in with the notebook (whatever
+    suffix the platform added to its name); a file that is missing, twice there, a link out of the hand-in,
     cannot be played, or plays past ``time_limit`` seconds scores no points, and the message says why."""
-    path = folder / test.weights_file
-    if not path.is_file():
-        return 0.0, (f"no {test.weights_file} beside the notebook: its last section saves your agent's actor "
-                          "there; hand it in with the notebook")
+    found = submission.handed_in_file(test.weights_file)
+    if found is None:
+        return 0.0, (f"no {test.weights_file} handed in with the notebook: its last section saves your agent's "
+                     "actor there; hand it in with the notebook")
+    if isinstance(found, list):
+        return 0.0, (f"{len(found)} files could be your {test.weights_file} ({', '.join(f.name for f in found)}): "
+                     "hand in one")
+    if not found.inside:
+        return 0.0, f"{found.name} is a link to a file outside your hand-in: not followed; hand in the file itself"
+    path = found.path
     command = [sys.executable, "-m", "rl_course.graded_agent", test.notebook, str(path.resolve()), "--json"]
     try:
         played = subprocess.run(command, capture_output=True, text=True, timeout=time_limit)

@@ -57,6 +57,7 @@ class AnswerKey:
     solution_names: list[str]  # the functions and classes the TODO cells define ("epsilon_greedy", ...)
     questions: list[Question] = field(default_factory=list)  # in notebook order
     agent_test: AgentTest | None = None  # the weights file to play, for notebooks 05 and 06
+    edition: str = ""  # the release's stamp of the notebook (lesson_index.edition_stamp)
 
 
 def is_check_cell(cell) -> bool:
@@ -96,7 +97,7 @@ def read_answer_key(path: Path) -> AnswerKey:
                           float(cell.metadata["nbgrader"].get("points", 0)))
                  for cell in notebook.cells if is_answer_cell(cell)]
     return AnswerKey(path.name, path, code_cells, checks, lesson_index.todo_definitions(notebook), questions,
-                     AGENT_TESTS.get(path.stem))
+                     AGENT_TESTS.get(path.stem), lesson_index.edition_stamp(notebook))
 
 
 def instructor_notebooks(folder: Path) -> dict[str, Path]:

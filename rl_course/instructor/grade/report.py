@@ -1,7 +1,7 @@
-"""The grade table: a CSV with one row per student and check part, one per answer to grade by hand
-(its points left empty for the instructor, its text in the message), and a total per student; the
-feedback files, one per student and notebook, to send back; and the summaries printed per student
-and per check."""
+"""Report: the grade table, a CSV with one row per student and check part, one per answer graded by hand
+(its points from ``hand_grades.csv``, empty while still to grade), one saying when each notebook was handed in
+where a deadline or the platform tells lateness, and a total per student out of every point; the feedback
+files, one per student and notebook, to send back; and the summaries printed per student and per check."""
 
 from __future__ import annotations
 
@@ -25,12 +25,29 @@ def _points(value: float) -> str:
 
 
 def by_hand(notebooks: list[GradedNotebook]) -> str:
-    """The phrase "3 answers (3 points) to grade by hand", or "" when there are none."""
-    answers = [answer for notebook in notebooks for answer in notebook.answers]
+    """The phrase "3 answers (3 points) to grade by hand", or "" when there are none left."""
+    answers = [answer for notebook in notebooks for answer in notebook.answers
+               if answer.text and answer.points is None]
     if not answers:
         return ""
     points = sum(answer.max_points for answer in answers)
     return f"{len(answers)} answer{'s' if len(answers) > 1 else ''} ({_points(points)}) to grade by hand"
+
+
+def answer_verdict(answer) -> tuple[str, str]:
+    """The ``passed`` and ``points`` columns of an answer's row."""
+    if answer.points is not None:
+        return ("graded, answer changed since" if answer.changed else "graded"), _number(answer.points)
+    return ("to grade", "") if answer.text else ("no answer", "0")
+
+
+def lateness_text(notebook: GradedNotebook) -> str:
+    """When the notebook was handed in, and how late, in words."""
+    when = notebook.handed_in.strftime("%Y-%m-%d %H:%M") if notebook.handed_in else "at a time not known"
+    if notebook.late_by is None:
+        return f"handed in {when}, on time"
+    hours = notebook.late_by.total_seconds() / 3600
+    return f"handed in {when}, " + (f"{hours:.1f} h after the deadline" if hours else "marked late by the platform")
 
 
 def rows(graded: list[GradedNotebook]) -> list[tuple[str, ...]]:
@@ -47,8 +64,12 @@ def rows(graded: list[GradedNotebook]) -> list[tuple[str, ...]]:
                 table.append((student, grade.notebook, grade.check, grade.part, "yes" if grade.passed else "no",
                               _number(grade.points), _number(grade.max_points), grade.message))
             for answer in notebook.answers:
-                table.append((student, notebook.notebook, answer.question, "by hand",
-                              "to grade" if answer.text else "no answer", "", _number(answer.max_points), answer.text))
+                verdict, points = answer_verdict(answer)
+                comment = f"your comment: {answer.comment}; the answer: " if answer.comment else ""
+                table.append((student, notebook.notebook, answer.question, "by hand", verdict, points,
+                              _number(answer.max_points), comment + answer.text))
+            if notebook.late_by is not None:  # the policy for late points is yours: the row says how late
+                table.append((student, notebook.notebook, "late", "", "late", "", "", lateness_text(notebook)))
         notes = "; ".join([*(f"{notebook.notebook}: {note}" for notebook in notebooks for note in notebook.notes),
                            *filter(None, [by_hand(notebooks)])])
         table.append((student, "", "total", "", "", _number(sum(n.points for n in notebooks)),
@@ -69,11 +90,19 @@ def write_csv(graded: list[GradedNotebook], path: Path) -> None:
 def feedback_text(notebook: GradedNotebook) -> str:
     """One student's feedback on one notebook, in Markdown: each check part with its points and message,
     the notebook's problems, and each answer to a question, which the instructor grades by hand."""
+    earned, possible = notebook.check_points
     lines = [f"# {notebook.notebook}: feedback for {notebook.student}", "",
-             f"**Checks: {_number(notebook.points)} of {_number(notebook.max_points)} points.**"]
+             f"**{_number(notebook.points)} of {_number(notebook.max_points)} points**: the checks"
+             + (" and the agent test" if any(grade.part == "played" for grade in notebook.grades) else "")
+             + f" {_number(earned)} of {_number(possible)}"]
     if notebook.answers:
-        points = sum(answer.max_points for answer in notebook.answers)
-        lines[-1] += f" The questions, {_points(points)} more, are graded by hand."
+        given = sum(answer.earned for answer in notebook.answers)
+        possible = sum(answer.max_points for answer in notebook.answers)
+        left = by_hand([notebook])
+        lines[-1] += f", the questions {_number(given)} of {_number(possible)}" + (f" ({left})" if left else "")
+    lines[-1] += "."
+    if notebook.late_by is not None:
+        lines += ["", lateness_text(notebook).capitalize() + "."]
     if notebook.grades:
         lines += ["", "## Checks", ""]
         for grade in notebook.grades:
@@ -87,8 +116,12 @@ def feedback_text(notebook: GradedNotebook) -> str:
     if notebook.answers:
         lines += ["", "## Your answers to the questions", ""]
         for answer in notebook.answers:
-            lines += [f"### {answer.question} ({_points(answer.max_points)})", ""]
+            given = "still to grade" if answer.points is None and answer.text else (
+                f"{_number(answer.earned)} of {_number(answer.max_points)}")
+            lines += [f"### {answer.question} ({_points(answer.max_points)}): {given}", ""]
             lines += [f"> {line}" for line in answer.text.splitlines()] if answer.text else ["*No answer.*"]
+            if answer.comment:
+                lines += ["", answer.comment]
             lines.append("")
     return "\n".join(lines).rstrip() + "\n"
 
@@ -116,8 +149,8 @@ def _shorten(text: str, width: int = 70) -> str:
 
 
 def summary(graded: list[GradedNotebook]) -> str:
-    """Two plain-text tables: points per student and notebook (the checks'; the answers to grade by hand
-    beside them), and how many students passed each check or answered each question."""
+    """Two plain-text tables: points per student and notebook (every part's, the hand grades merged; the answers
+    still to grade by hand beside them), and how many students passed each check or answered each question."""
     per_student = []
     for student, notebooks in groupby(sorted(graded, key=lambda g: (g.student, g.notebook)), key=lambda g: g.student):
         notebooks = list(notebooks)

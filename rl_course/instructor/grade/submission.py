@@ -1,10 +1,5 @@
-"""The student's side of grading: find the submitted notebooks, read them, match each to its
-answer key, and assemble the notebook that is run.
-
-Layout: one folder per student, named after the student, holding that
-student's notebooks (``submissions/alice/01_qlearning.ipynb``), as a course
-platform's download of an assignment usually is.
-"""
+"""The student's side of grading: read each submitted notebook (found by ``collect``), match it to its
+answer key, and assemble the notebook that is run."""
 
 from __future__ import annotations
 
@@ -15,6 +10,7 @@ from pathlib import Path
 import nbformat
 
 from rl_course.instructor.grade.answer_key import AnswerKey, Check
+from rl_course.instructor.grade.collect import Submission
 
 
 def check_source(check: Check) -> str:
@@ -35,40 +31,12 @@ class NotGradable(Exception):
 
 
 @dataclass(frozen=True)
-class Submission:
-    student: str  # the name of the folder that holds the notebook
-    path: Path  # as found, links not resolved
-    inside: bool = True  # whether the file it leads to is inside the folder searched
-
-
-@dataclass(frozen=True)
 class Step:
     """One cell of the notebook that is run, and where it comes from."""
 
     cell: nbformat.NotebookNode
     label: str  # where the instructor finds it in the submission: "cell 9"
     check: Check | None  # the graded part it runs; None for the student's own cells
-
-
-def find_submissions(paths: list[Path]) -> list[Submission]:
-    """Each path is a notebook or a folder searched for notebooks (Jupyter's checkpoints skipped).
-
-    A link is followed only to a file inside the folder searched: one that leads elsewhere (another
-    student's folder is inside, the answer key is not) stays a submission, which :func:`read_json`
-    then refuses to read.
-    """
-    found = []
-    for path in map(Path, paths):
-        if path.is_dir():
-            notebooks = sorted(p for p in path.rglob("*.ipynb") if ".ipynb_checkpoints" not in p.parts)
-            root = path.resolve()
-        elif path.exists() or path.is_symlink():
-            notebooks, root = [path], path.resolve().parent
-        else:
-            raise FileNotFoundError(f"{path}: no such notebook or folder")
-        found += [Submission(notebook.absolute().parent.name, notebook.absolute(),
-                             inside=notebook.resolve().is_relative_to(root)) for notebook in notebooks]
-    return sorted(set(found), key=lambda s: (s.student, s.path.name))
 
 
 def read_json(submission: Submission) -> dict:
