@@ -60,3 +60,12 @@ def test_carracing_benchmark_times_both_designs_of_the_real_training_loop():
             "busy_steps_per_s", "busy_ratio"} <= set(figures)
     assert figures["steps_each"] == 4 and figures["baseline_threads"] == 1 and figures["threads"] == 2
     assert any(line.startswith("baseline") for line in lines) and any(line.startswith("new") for line in lines)
+
+
+def test_grading_benchmark_grades_a_generated_class_and_prints_its_figures():
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.bench", "grading", "--students", "2",
+                           "--notebooks", "01_qlearning", "--jobs", "1"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert figures["students"] == 2 and figures["failed_parts"] == 0 and figures["seconds"] > 0

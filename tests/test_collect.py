@@ -220,3 +220,18 @@ def test_a_roster_and_a_deadline_are_read_or_refused_with_what_to_fix(tmp_path):
     assert read_deadline("2027-01-15T23:59") == DEADLINE
     with pytest.raises(CollectError, match="give a date and time"):
         read_deadline("next friday")
+
+
+def test_a_submission_made_from_another_release_is_told_so(tmp_path):
+    edition = release.student_notebook(LESSON, "lesson.ipynb")
+    write(edition, tmp_path / "class" / "ada" / "lesson.ipynb")
+    edited = release.student_notebook(LESSON, "lesson.ipynb")  # the instructor changes a question's points
+    edited.cells[3].metadata["nbgrader"]["points"] = 3
+    write(edited, tmp_path / "instructor" / "lesson.ipynb")
+    out = tmp_path / "grades.csv"
+    grade_command.main([str(tmp_path / "class"), "--instructor", str(tmp_path / "instructor"), "--out", str(out)])
+    total = rows_of(read_rows(out), "ada", "total")
+    assert "made from another release of lesson.ipynb" in total[7]
+    write(LESSON, tmp_path / "instructor" / "lesson.ipynb")  # the release it was made from: nothing to say
+    grade_command.main([str(tmp_path / "class"), "--instructor", str(tmp_path / "instructor"), "--out", str(out)])
+    assert "release" not in rows_of(read_rows(out), "ada", "total")[7]

@@ -67,16 +67,21 @@ def test_every_relative_link_resolves(page):
     assert not missing, f"{page.name} links to missing {missing}"
 
 
-def python_module_help(words: list[str]) -> None:
+def python_module_help(words: list[str], capsys) -> None:
     """``python -m MODULE [WORD]`` answers ``--help``: its ``main``, given its first word (a subcommand, or a
-    positional argument) and ``--help``, prints its usage and exits 0; an unknown subcommand exits 2."""
+    positional argument) and ``--help``, prints its usage, naming every option the command shows, and exits 0;
+    an unknown subcommand exits 2."""
     module = words[words.index("-m") + 1]
     rest = [word for word in words[words.index("-m") + 2:][:1] if not word.startswith("-")]
     is_package = importlib.util.find_spec(module).submodule_search_locations is not None
     main = importlib.import_module(f"{module}.__main__" if is_package else module).main
+    capsys.readouterr()
     with pytest.raises(SystemExit) as exit_:
         main([*rest, "--help"])
     assert exit_.value.code == 0, words
+    shown = capsys.readouterr().out
+    unknown = [word.split("=")[0] for word in words if word.startswith("--") and word.split("=")[0] not in shown]
+    assert not unknown, f"{' '.join(words)}: its help names no {unknown}"
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda page: page.relative_to(ROOT).as_posix())
@@ -86,7 +91,7 @@ def test_every_command_shown_exists(page, capsys):
         program = words[0]
         module = words[words.index("-m") + 1] if "-m" in words else None
         if program in ("python", "python3.11") and module not in (None, "venv", "pip"):
-            python_module_help(words)
+            python_module_help(words, capsys)
         elif program == "pip":
             wheels = [word for word in words if word.endswith(".whl")]
             assert all(Path(wheel).name == f"rl_course-{version}-py3-none-any.whl" for wheel in wheels), words

@@ -8,7 +8,7 @@ import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
 from rl_course.instructor import release
-from tests.conftest import ROOT, read
+from tests.conftest import ROOT, WORKBOOK, read
 
 SOURCE = """def td_target(rewards, next_q, dones, gamma):
     ### BEGIN SOLUTION
@@ -122,3 +122,10 @@ def test_instructor_notebooks_have_balanced_markers(instructor_notebook):
     for index, cell in enumerate(notebook.cells):
         for kind in release.MARKERS:
             release.regions(cell.source, kind, f"{instructor_notebook.name}, cell {index}")
+
+
+def test_each_student_notebook_carries_the_stamp_of_the_release_it_comes_from():
+    from rl_course.instructor.lesson_index import edition_stamp
+    for path in sorted((ROOT / "notebooks").glob("*.ipynb")):
+        stamp = read(WORKBOOK / path.name).metadata["rl_course"]
+        assert stamp == {"notebook": path.name, "edition": edition_stamp(read(path))}, path.name

@@ -136,3 +136,11 @@ def test_the_wheel_students_install_carries_the_recorded_answers_and_no_instruct
     names = zipfile.ZipFile(wheel).namelist()
     assert "rl_course/checks/recorded_key.pkl" in names and "rl_course/lessons/__init__.py" in names
     assert not [name for name in names if name.startswith("rl_course/instructor/")]
+
+
+def test_the_wheel_pins_every_package_it_declares():
+    import tomllib
+
+    from rl_course.instructor.student_package import LIBRARY, pinned_dependencies
+    declared = tomllib.loads(pinned_dependencies((LIBRARY.parent / "pyproject.toml").read_text()))["dependencies"]
+    assert [requirement for requirement in declared if "==" not in requirement] == []

@@ -1,0 +1,69 @@
+"""How long a class takes to grade: a generated class, handed in as a Canvas download, graded and timed.
+
+    python -m rl_course.instructor bench grading --students 4 [--notebooks 01_qlearning 05_td3_carracing] [--jobs 2]
+
+Each generated student hands in a copy of every instructor notebook named (every check passes, every
+question has its model answer), as one zip in Canvas's layout, with a roster; ``grade`` then runs the
+whole pipeline on it (collect, run, play, score, report) into a temporary folder. Printed: the wall time,
+the notebooks graded, seconds per notebook, and what a class of 200 would take at that rate on this machine
+with these jobs. Grading is one kernel per notebook at the quick budget: the time grows with the class and
+falls with the cores, one job per core (run it where you grade, idle, to size a class).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+from rl_course.arguments import positive_int
+from rl_course.instructor.grade import DEFAULT_JOBS, grade
+from rl_course.instructor.release import DEFAULT_SOURCE
+
+
+def generated_class(folder: Path, students: int, notebooks: list[Path]) -> tuple[Path, list[str]]:
+    """A Canvas download of ``students`` students, each handing in ``notebooks``; and its roster."""
+    names = [f"student{index:03d}" for index in range(students)]
+    archive = folder / "download.zip"
+    with zipfile.ZipFile(archive, "w") as download:
+        for index, name in enumerate(names):
+            for notebook in notebooks:
+                download.write(notebook, f"{name}_{1000 + index}_{5000 + index}_{notebook.name}")
+    return archive, names
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor bench grading",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--students", type=positive_int, default=4)
+    parser.add_argument("--notebooks", nargs="+", default=None,
+                        help="the instructor notebooks to hand in (file stems; default: all of notebooks/)")
+    parser.add_argument("--jobs", type=positive_int, default=DEFAULT_JOBS)
+    args = parser.parse_args(argv)
+    notebooks = sorted(DEFAULT_SOURCE.glob("*.ipynb"))
+    if args.notebooks:
+        unknown = sorted(set(args.notebooks) - {path.stem for path in notebooks})
+        if unknown:
+            parser.error(f"no instructor notebook {', '.join(unknown)}; they are {[p.stem for p in notebooks]}")
+        notebooks = [path for path in notebooks if path.stem in args.notebooks]
+    with tempfile.TemporaryDirectory(prefix="rl_course_bench_grading_") as folder:
+        archive, roster = generated_class(Path(folder), args.students, notebooks)
+        started = time.perf_counter()
+        graded = grade([archive], DEFAULT_SOURCE, jobs=args.jobs, roster=roster)
+        seconds = time.perf_counter() - started
+    failed = sum(not grade_.passed for notebook in graded for grade_ in notebook.grades if grade_.check != "agent_test")
+    per_notebook = seconds / len(graded)
+    print(f"{len(graded)} notebooks of {args.students} students graded in {seconds:.1f} s with {args.jobs} job(s) "
+          f"on {os.cpu_count()} cores: {per_notebook:.1f} s a notebook; {failed} check parts failed")
+    print(f"a class of 200 handing in the same: about {200 * len(notebooks) * per_notebook / 3600:.1f} h here")
+    print(json.dumps({"students": args.students, "notebooks": [p.stem for p in notebooks], "jobs": args.jobs,
+                      "cores": os.cpu_count(), "seconds": round(seconds, 1),
+                      "seconds_per_notebook": round(per_notebook, 2), "failed_parts": failed}))
+
+
+if __name__ == "__main__":
+    main()
