@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import torch
 
 from rl_course import pretrained
@@ -29,15 +30,18 @@ class AgentTest:
     notebook: str  # the notebook's file name without ".ipynb"
     entry: str  # the registry entry whose actor network and task (its own reward) the games use
     weights_file: str  # what the notebook saves, and the grader reads beside the submitted notebook
-    seeds: tuple[int, ...]  # game i is reset with seeds[i]: the notebook's test tracks or courses
+    seeds: tuple[int, ...]  # game i is reset with seeds[i]: the notebook's public test tracks or courses, for practice
     points: float
     full_marks_at: float  # the mean score that earns every point; below it, points in proportion, none at 0
     frames_per_step: int  # the game's frames in one agent step (its action repeat), for the lab's "Length"
+    seconds_per_game: float  # the grader's time for one game: several times a game's own on a loaded core
 
     def describe(self) -> str:
-        return (f"the grader plays {self.weights_file} on {len(self.seeds)} games (seeds {self.seeds[0]:,} to "
-                f"{self.seeds[-1]:,}), without noise, on the task's own reward: {self.points:g} points at a mean of "
-                f"{self.full_marks_at:g} or more, in proportion below, none at a mean of 0 or less")
+        return (f"practice: the test's {len(self.seeds)} games here (seeds {self.seeds[0]:,} to {self.seeds[-1]:,}); "
+                f"the grade: the grader plays your own {self.weights_file} on {len(self.seeds)} other games, chosen "
+                f"when grading, without noise, on the task's own reward: {self.points:g} points at a mean of "
+                f"{self.full_marks_at:g} or more, in proportion below, none at a mean of 0 or less (or the lab's "
+                "baseline and rank in the class, where your instructor grades so)")
 
     def points_for(self, mean: float) -> float:
         return round(self.points * min(max(mean / self.full_marks_at, 0.0), 1.0), 2)
@@ -45,8 +49,8 @@ class AgentTest:
 
 TEST_SEEDS = tuple(range(pretrained.DEFAULT_EVALUATION_SEED, pretrained.DEFAULT_EVALUATION_SEED + 10))
 AGENT_TESTS = {test.notebook: test for test in (
-    AgentTest("05_td3_carracing", "carracing-td3", "td3_carracing_actor.pt", TEST_SEEDS, 5, 300, 4),
-    AgentTest("06_td3_bipedal", "bipedal-td3", "td3_bipedal_actor.pt", TEST_SEEDS, 5, 300, 1),
+    AgentTest("05_td3_carracing", "carracing-td3", "td3_carracing_actor.pt", TEST_SEEDS, 5, 300, 4, 60),
+    AgentTest("06_td3_bipedal", "bipedal-td3", "td3_bipedal_actor.pt", TEST_SEEDS, 5, 300, 1, 30),
 )}
 
 
@@ -81,18 +85,28 @@ def policy(test: AgentTest, weights: str | Path):
     except pretrained.EntryError:  # torch's own message lists every mis-sized key
         raise AgentTestError(f"{weights} does not hold the actor of {test.notebook}'s agent ({entry['network_class']}, "
                              f"{entry['network']}); {again}") from None
+    if not all(torch.isfinite(value).all() for value in network.state_dict().values() if value.is_floating_point()):
+        raise AgentTestError(f"{weights} holds NaN or infinite weights: the run that saved them diverged; save the "
+                             "actor of a run whose evaluations were finite")
+    space = pretrained.make_env(entry).action_space
+    low, high = network.action_low.numpy(), network.action_high.numpy()
+    if not (np.allclose(low, space.low) and np.allclose(high, space.high)):
+        raise AgentTestError(f"{weights}: its actor squashes actions into {low.tolist()} .. {high.tolist()}, not the "
+                             f"task's {space.low.tolist()} .. {space.high.tolist()}: build the actor from the "
+                             "environment's action_space.low and .high")
     return pretrained.network_policy(entry, network)
 
 
 def play(test: AgentTest, weights: str | Path, episodes: int | None = None,
-         max_steps: int | None = None) -> Evaluation:
+         max_steps: int | None = None, seeds: tuple[int, ...] | None = None) -> Evaluation:
     """The test's games with the actor saved at ``weights``: the first ``episodes`` of them (default all),
-    each cut at ``max_steps`` agent steps (default: the task's own time limit)."""
+    each cut at ``max_steps`` agent steps (default: the task's own time limit); ``seeds``, where given, the
+    tracks played instead of the test's (the grader's demo-day tracks)."""
     driver = policy(test, weights)
     env = pretrained.make_env(pretrained.entry_of(test.entry))
     if max_steps is not None:
         env = gym.wrappers.TimeLimit(env, max_steps)
-    return evaluate(env, driver, test.seeds[:episodes])
+    return evaluate(env, driver, (test.seeds if seeds is None else tuple(seeds))[:episodes])
 
 
 def lab_report(test: AgentTest, games: Evaluation) -> str:
@@ -114,19 +128,21 @@ def main(argv: list[str] | None = None) -> None:
                                      description="Play a notebook's agent test from a weights file, as the grader.")
     parser.add_argument("notebook", choices=sorted(AGENT_TESTS), help="the notebook whose test to play")
     parser.add_argument("weights", help="the weights file the notebook saved")
+    parser.add_argument("--seeds", type=int, nargs="+", default=None,
+                        help="the tracks (or courses) to play instead of the test's: the grader's demo-day seeds")
     parser.add_argument("--json", action="store_true", help="end with one JSON line: mean, points, returns")
     args = parser.parse_args(argv)
     test = AGENT_TESTS[args.notebook]
     # one torch thread: the rounding the notebooks drive with, and one core for each game the grader plays
     torch.set_num_threads(1)
     try:
-        games = play(test, args.weights)
+        games = play(test, args.weights, seeds=args.seeds)
     except AgentTestError as error:
         parser.exit(2, f"error: {error}\n")
     print(lab_report(test, games))
     if args.json:
         print(json.dumps({"mean": round(games.mean, 2), "points": test.points_for(games.mean),
-                          "returns": [round(float(r), 2) for r in games.returns]}))
+                          "seeds": list(games.seeds), "returns": [round(float(r), 2) for r in games.returns]}))
 
 
 if __name__ == "__main__":

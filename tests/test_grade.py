@@ -540,7 +540,7 @@ def test_check_cell_points_are_shared_by_its_visible_and_hidden_parts():
 
 
 def test_the_release_names_its_instructor_notebook():
-    assert read(ROOT / "workbook" / "01_qlearning.ipynb").metadata["rl_course"] == {"notebook": "01_qlearning.ipynb"}
+    assert read(ROOT / "workbook" / "01_qlearning.ipynb").metadata["rl_course"]["notebook"] == "01_qlearning.ipynb"
 
 
 def test_grading_without_instructor_notebooks_says_where_to_look(tmp_path, capsys):

@@ -63,7 +63,7 @@ def test_each_malformed_file_gets_zero_on_every_check_with_its_reason(graded_cla
     graded, secret = graded_class
     reasons = {student: reason for student, (_, reason) in MALFORMED.items()}
     reasons["folder"] = "a folder, not a notebook file"
-    reasons["link_out"] = f"a link to {secret.resolve()}, outside the submissions folder: not followed"
+    reasons["link_out"] = f"a link to {secret.resolve()}, outside its student's hand-in: not followed"
     reasons["broken_link"] = "cannot be read: No such file or directory"
     for student, reason in reasons.items():
         notebook = graded[student]

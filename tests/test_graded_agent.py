@@ -5,6 +5,7 @@ actor none, a missing or unplayable file none with its reason, in the grades and
 
 import csv
 import importlib
+import os
 import re
 from datetime import datetime
 
@@ -17,6 +18,7 @@ from rl_course import graded_agent, pretrained
 from rl_course.evaluation import Evaluation
 from rl_course.instructor import release
 from rl_course.instructor.grade import __main__ as grade_command
+from rl_course.instructor.grade import demo_day
 from rl_course.instructor.grade.agent_games import play_submitted
 from rl_course.instructor.grade.collect import HandedIn, Submission
 from tests.test_grade import write
@@ -92,13 +94,8 @@ def test_a_notebook_saves_the_actor_that_the_test_then_drives(tmp_path):
     assert entry["policy_network"] == "actor_net"
 
 
-# ------------------------------------------------------------- the grader, on a class of notebook 06
-def lesson_06():
-    """An instructor notebook named as notebook 06, with one question and no check: no kernel runs, and the class's
-    grades differ only by the weights each student hands in."""
-    return new_notebook(cells=[new_markdown_cell("# 06, in short"), new_markdown_cell(
-        "<!-- BEGIN ANSWER -->\nWalk.\n<!-- END ANSWER -->", metadata={"nbgrader": {
-            "grade": True, "solution": True, "locked": False, "points": 1, "grade_id": "question_1"}})])
+# ------------------------------------------------------------- the grader's demo day, on a class of notebook 06
+DEMO_SEEDS = (31_000, 31_001, 31_002)  # the instructor's demo-day courses: none of the notebook's
 
 
 def hand_in(folder):
@@ -107,57 +104,146 @@ def hand_in(folder):
     return Submission(folder.name, folder / "notebook.ipynb", files=files)
 
 
-@pytest.fixture(scope="module")
-def walker_class(tmp_path_factory):
-    root = tmp_path_factory.mktemp("walkers")
+def perturbed(state, scale, seed):
+    generator = torch.Generator().manual_seed(seed)
+    return {name: value + scale * value.abs().mean() * torch.randn(value.shape, generator=generator)
+            if value.is_floating_point() and not name.startswith("action_") else value for name, value in state.items()}
+
+
+def lesson_06():
+    """An instructor notebook named as notebook 06, with one question and no check: no kernel runs, and the class's
+    grades differ only by the weights each student hands in."""
+    return new_notebook(cells=[new_markdown_cell("# 06, in short"), new_markdown_cell(
+        "<!-- BEGIN ANSWER -->\nWalk.\n<!-- END ANSWER -->", metadata={"nbgrader": {
+            "grade": True, "solution": True, "locked": False, "points": 1, "grade_id": "question_1"}})])
+
+
+def demo_class(root):
+    """A class handing in: the course's walker, a fine-tuned copy of it, a link to another's file, NaN weights,
+    an actor of other bounds, two identical files, three honest (untrained) agents, and no file."""
     lesson = lesson_06()
     write(lesson, root / "instructor" / "06_td3_bipedal.ipynb")
     edition = release.student_notebook(lesson, "06_td3_bipedal.ipynb")
-    for student in ("shipped", "missing"):  # one kernel each: the other files are played without one, below
-        write(edition, root / "submissions" / student / "06_td3_bipedal.ipynb")
     folder = root / "submissions"
-    (folder / "shipped" / BIPEDAL.weights_file).write_bytes((pretrained.FOLDER / "bipedal-td3.pt").read_bytes())
+    students = ["shipped", "finetuned", "linked", "nan", "bounds", "twin_a", "twin_b", "honest1", "honest2",
+                "honest3", "missing"]
+    for student in students:
+        write(edition, folder / student / "06_td3_bipedal.ipynb")
+    weights = BIPEDAL.weights_file
+    shipped = torch.load(pretrained.FOLDER / "bipedal-td3.pt", weights_only=True)
+    (folder / "shipped" / weights).write_bytes((pretrained.FOLDER / "bipedal-td3.pt").read_bytes())
+    torch.save({"networks": {"actor_net": perturbed(shipped["networks"]["actor_net"], 0.02, 0)}},
+               folder / "finetuned" / weights)
+    for seed, student in enumerate(("honest1", "honest2", "honest3"), start=11):
+        untrained_actor(BIPEDAL, folder / student / weights, seed=seed)
+    os.symlink(folder / "honest1" / weights, folder / "linked" / weights)
+    nan = torch.load(folder / "honest1" / weights, weights_only=True)
+    nan["networks"]["actor_net"]["body.0.weight"][0, 0] = float("nan")
+    torch.save(nan, folder / "nan" / weights)
+    bounds = torch.load(folder / "honest2" / weights, weights_only=True)
+    bounds["networks"]["actor_net"]["action_high"] = torch.full((4,), 2.0)
+    torch.save(bounds, folder / "bounds" / weights)
+    untrained_actor(BIPEDAL, folder / "twin_a" / weights, seed=5)
+    (folder / "twin_b" / weights).write_bytes((folder / "twin_a" / weights).read_bytes())
+    return folder
+
+
+@pytest.fixture(scope="module")
+def walker_class(tmp_path_factory):
+    root = tmp_path_factory.mktemp("walkers")
+    folder = demo_class(root)
     grade_command.main([str(folder), "--out", str(root / "grades.csv"), "--instructor", str(root / "instructor"),
-                        "--jobs", "2"])
+                        "--jobs", "2", "--agent-seeds", "31000-31002"])
     with open(root / "grades.csv", newline="", encoding="utf-8") as file:
         table = list(csv.reader(file))
     return {"root": root, "rows": {(row[0], row[2]): row for row in table[1:]}}
 
 
-def test_the_shipped_walker_earns_full_marks_and_a_missing_file_none_with_its_reason(walker_class):
-    rows = walker_class["rows"]
-    shipped = rows["shipped", "agent_test"]
-    assert shipped[3:7] == ["played", "yes", "5", "5"]
-    assert shipped[7].startswith("mean 325.") and shipped[7].endswith("5 of 5 points, full marks at a mean of 300")
-    assert rows["missing", "agent_test"][3:8] == [
-        "played", "no", "0", "5", "no td3_bipedal_actor.pt handed in with the notebook: its last section saves your "
-        "agent's actor there; hand it in with the notebook"]
-    assert rows["shipped", "total"][5:7] == ["5", "6"] and rows["missing", "total"][5:7] == ["0", "6"]  # + a question
+def agent_row(walker_class, student):
+    return walker_class["rows"][student, "agent_test"]
+
+
+def test_a_class_s_own_agents_are_played_on_the_demo_day_tracks_and_the_others_score_nothing_with_a_reason(
+        walker_class):
+    for student in ("honest1", "honest2", "honest3"):
+        row = agent_row(walker_class, student)
+        assert row[3] == "played" and "over 3 demo-day tracks (seeds 31000, 31001, 31002)" in row[7], row
+    reasons = {"shipped": "not your own agent: its actor is the course's shipped bipedal-td3.pt",
+               "finetuned": "not your own agent: its actor is the course's shipped bipedal-td3.pt, or derived from it",
+               "linked": "is a link to a file outside your hand-in: not followed",
+               "nan": "holds NaN or infinite weights",
+               "bounds": "its actor squashes actions into [-1.0, -1.0, -1.0, -1.0] .. [2.0, 2.0, 2.0, 2.0], not the "
+                         "task's",
+               "missing": "no td3_bipedal_actor.pt handed in with the notebook"}
+    for student, reason in reasons.items():
+        row = agent_row(walker_class, student)
+        assert row[5] == "0" and reason in row[7], (student, row[7])
+    assert "mean 3" in agent_row(walker_class, "shipped")[7]  # played all the same: the leaderboard shows it
+
+
+def test_two_students_with_the_same_file_are_flagged_on_both_rows_not_zeroed(walker_class):
+    for one, other in (("twin_a", "twin_b"), ("twin_b", "twin_a")):
+        row = agent_row(walker_class, one)
+        assert f"the same file as {other}'s: for the instructor to look at" in row[7]
+        assert "not your own" not in row[7]
+
+
+def test_the_leaderboard_ranks_the_class_s_own_agents_and_shows_every_game(walker_class):
+    root = walker_class["root"]
+    with open(root / "leaderboard-06_td3_bipedal.csv", newline="", encoding="utf-8") as file:
+        rows = list(csv.DictReader(file))
+    ranked = [row for row in rows if row["rank"]]
+    assert {row["student"] for row in ranked} == {"honest1", "honest2", "honest3", "twin_a", "twin_b"}
+    assert [float(row["mean"]) for row in ranked] == sorted((float(row["mean"]) for row in ranked), reverse=True)
+    assert set(rows[0]) >= {"seed 31000", "seed 31001", "seed 31002", "standard_error", "points", "note"}
+    page = (root / "leaderboard-06_td3_bipedal.html").read_text(encoding="utf-8")
+    assert "data:image/png;base64," in page and "honest1" in page and "31000, 31001, 31002" in page
+    text = (root / "feedback" / "shipped" / "06_td3_bipedal.md").read_text(encoding="utf-8")
+    assert "seeds 31000, 31001, 31002" in text and "not your own agent" in text
+
+
+def test_the_lab_scheme_gives_the_baseline_tiers_and_a_share_for_the_rank():
+    games = [demo_day.Games(name, (1, 2), returns) for name, returns in
+             (("a", (320.0, 330.0)), ("b", (150.0, 160.0)), ("c", (-50.0, -60.0)))]
+    scored = demo_day.points(games, BIPEDAL, "lab", (15, 35))
+    assert scored == {"a": 5.0, "b": pytest.approx(5 * (5 + 17.5) / 50, abs=0.01), "c": 0.0}
+    assert demo_day.points(games, BIPEDAL, "linear", (15, 35)) == {"a": 5, "b": 2.58, "c": 0}
+    assert demo_day.ranks([3.0, 5.0, 5.0, 1.0]) == [3, 1, 1, 4]
+
+
+def test_demo_day_seeds_are_the_instructor_s_or_drawn_once_and_kept_never_the_notebooks(tmp_path):
+    assert demo_day.parse_seeds("31000-31002") == (31000, 31001, 31002)
+    assert demo_day.parse_seeds("5,17,23") == (5, 17, 23)
+    (tmp_path / "seeds.txt").write_text("7 8 9\n")
+    assert demo_day.parse_seeds(str(tmp_path / "seeds.txt")) == (7, 8, 9)
+    drawn = demo_day.demo_seeds(None, tmp_path)
+    assert demo_day.demo_seeds(None, tmp_path) == drawn  # a regrade plays the same tracks
+    assert all(set(seeds).isdisjoint(BIPEDAL.seeds) and len(seeds) == 10 for seeds in drawn.values())
+    with pytest.raises(demo_day.DemoDayError, match="public test tracks"):
+        demo_day.demo_seeds("10000-10004", tmp_path)
+    with pytest.raises(demo_day.DemoDayError, match="give a range"):
+        demo_day.parse_seeds("soon")
 
 
 def test_an_untrained_walker_earns_no_points_and_a_garbled_file_none_with_its_reason(tmp_path):
     (tmp_path / "untrained").mkdir()
     untrained_actor(BIPEDAL, tmp_path / "untrained" / BIPEDAL.weights_file)
-    points, message = play_submitted(BIPEDAL, hand_in(tmp_path / "untrained"), 300)
-    assert points == 0 and message.startswith("mean -11") and "0 of 5 points" in message, message
+    games = play_submitted(BIPEDAL, hand_in(tmp_path / "untrained"), DEMO_SEEDS)
+    assert not games.problem and games.mean < 0 and BIPEDAL.points_for(games.mean) == 0
     (tmp_path / "garbled").mkdir()
     (tmp_path / "garbled" / BIPEDAL.weights_file).write_bytes(b"not a torch file")
-    points, message = play_submitted(BIPEDAL, hand_in(tmp_path / "garbled"), 300)
-    assert points == 0 and message.startswith("td3_bipedal_actor.pt cannot be played: ") and "garbled" in message
-
-
-def test_the_feedback_file_shows_the_games_played(walker_class):
-    text = (walker_class["root"] / "feedback" / "shipped" / "06_td3_bipedal.md").read_text(encoding="utf-8")
-    assert "the checks and the agent test 5 of 5" in text
-    assert "- `agent_test`, played: passed, 5/5. mean 325." in text
+    games = play_submitted(BIPEDAL, hand_in(tmp_path / "garbled"), DEMO_SEEDS)
+    assert games.problem.startswith("td3_bipedal_actor.pt cannot be played: ") and "garbled" in games.problem
 
 
 @pytest.mark.shipped
-def test_the_shipped_car_earns_full_marks_and_an_untrained_one_none(tmp_path):
-    (tmp_path / "shipped").mkdir()
+def test_the_shipped_car_is_not_a_student_s_own_and_an_untrained_one_plays(tmp_path):
+    for student in ("shipped", "untrained"):
+        (tmp_path / student).mkdir()
     (tmp_path / "shipped" / CARRACING.weights_file).write_bytes((pretrained.FOLDER / "carracing-td3.pt").read_bytes())
-    (tmp_path / "untrained").mkdir()
     untrained_actor(CARRACING, tmp_path / "untrained" / CARRACING.weights_file)
-    assert play_submitted(CARRACING, hand_in(tmp_path / "shipped"), 600)[0] == 5
-    points, message = play_submitted(CARRACING, hand_in(tmp_path / "untrained"), 600)
-    assert points == 0 and message.startswith("mean -"), message
+    games = [play_submitted(CARRACING, hand_in(tmp_path / student), DEMO_SEEDS[:2]) for student in ("shipped",
+                                                                                                   "untrained")]
+    demo_day.check_originality(games, CARRACING)
+    assert games[0].problem.startswith("not your own agent") and games[0].mean > 300
+    assert not games[1].problem and games[1].mean < 0

@@ -72,7 +72,8 @@ def python_module_help(words: list[str], capsys) -> None:
     positional argument) and ``--help``, prints its usage, naming every option the command shows, and exits 0;
     an unknown subcommand exits 2."""
     module = words[words.index("-m") + 1]
-    rest = [word for word in words[words.index("-m") + 2:][:1] if not word.startswith("-")]
+    after = words[words.index("-m") + 2:]
+    rest = after[:next((i for i, word in enumerate(after) if word.startswith("-")), len(after))][:2]
     is_package = importlib.util.find_spec(module).submodule_search_locations is not None
     main = importlib.import_module(f"{module}.__main__" if is_package else module).main
     capsys.readouterr()

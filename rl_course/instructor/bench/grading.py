@@ -1,9 +1,12 @@
 """How long a class takes to grade: a generated class, handed in as a Canvas download, graded and timed.
 
     python -m rl_course.instructor bench grading --students 4 [--notebooks 01_qlearning 05_td3_carracing] [--jobs 2]
+    python -m rl_course.instructor bench grading --students 20 --notebooks 05_td3_carracing 06_td3_bipedal --agents
 
 Each generated student hands in a copy of every instructor notebook named (every check passes, every
-question has its model answer), as one zip in Canvas's layout, with a roster; ``grade`` then runs the
+question has its model answer), as one zip in Canvas's layout, with a roster; with ``--agents``, for notebooks
+05 and 06 also a weights file: the shipped actor with noise of its own (each drives whole games, the slowest
+kind; the grader finds it derived from the shipped one, and still plays it); ``grade`` then runs the
 whole pipeline on it (collect, run, play, score, report) into a temporary folder. Printed: the wall time,
 the notebooks graded, seconds per notebook, and what a class of 200 would take at that rate on this machine
 with these jobs. Grading is one kernel per notebook at the quick budget: the time grows with the class and
@@ -20,19 +23,40 @@ import time
 import zipfile
 from pathlib import Path
 
+import torch
+
+from rl_course import pretrained
 from rl_course.arguments import positive_int
+from rl_course.graded_agent import AGENT_TESTS, AgentTest
 from rl_course.instructor.grade import DEFAULT_JOBS, grade
 from rl_course.instructor.release import DEFAULT_SOURCE
 
 
-def generated_class(folder: Path, students: int, notebooks: list[Path]) -> tuple[Path, list[str]]:
-    """A Canvas download of ``students`` students, each handing in ``notebooks``; and its roster."""
+def noisy_actor(test: AgentTest, seed: int, path: Path) -> None:
+    """The shipped actor of ``test`` with a little noise of its own, saved as a notebook saves one."""
+    entry = pretrained.entry_of(test.entry)
+    saved = torch.load(pretrained.FOLDER / entry["weights"], weights_only=True)
+    generator = torch.Generator().manual_seed(seed)
+    state = {name: value + 0.01 * value.abs().mean() * torch.randn(value.shape, generator=generator)
+             if value.is_floating_point() and not name.startswith("action_") else value
+             for name, value in saved["networks"][entry["policy_network"]].items()}
+    torch.save({"agent": "TD3Agent", "networks": {entry["policy_network"]: state}}, path)
+
+
+def generated_class(folder: Path, students: int, notebooks: list[Path], agents: bool) -> tuple[Path, list[str]]:
+    """A Canvas download of ``students`` students, each handing in ``notebooks`` (and with ``agents`` the weights
+    files of the agent tests); and its roster."""
     names = [f"student{index:03d}" for index in range(students)]
     archive = folder / "download.zip"
     with zipfile.ZipFile(archive, "w") as download:
         for index, name in enumerate(names):
+            prefix = f"{name}_{1000 + index}_{5000 + index}_"
             for notebook in notebooks:
-                download.write(notebook, f"{name}_{1000 + index}_{5000 + index}_{notebook.name}")
+                download.write(notebook, prefix + notebook.name)
+                test = AGENT_TESTS.get(notebook.stem)
+                if agents and test is not None:
+                    noisy_actor(test, index, folder / test.weights_file)
+                    download.write(folder / test.weights_file, prefix + test.weights_file)
     return archive, names
 
 
@@ -43,6 +67,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--notebooks", nargs="+", default=None,
                         help="the instructor notebooks to hand in (file stems; default: all of notebooks/)")
     parser.add_argument("--jobs", type=positive_int, default=DEFAULT_JOBS)
+    parser.add_argument("--agents", action="store_true",
+                        help="hand in a weights file with notebooks 05 and 06, played on 10 demo-day tracks")
     args = parser.parse_args(argv)
     notebooks = sorted(DEFAULT_SOURCE.glob("*.ipynb"))
     if args.notebooks:
@@ -51,7 +77,7 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"no instructor notebook {', '.join(unknown)}; they are {[p.stem for p in notebooks]}")
         notebooks = [path for path in notebooks if path.stem in args.notebooks]
     with tempfile.TemporaryDirectory(prefix="rl_course_bench_grading_") as folder:
-        archive, roster = generated_class(Path(folder), args.students, notebooks)
+        archive, roster = generated_class(Path(folder), args.students, notebooks, args.agents)
         started = time.perf_counter()
         graded = grade([archive], DEFAULT_SOURCE, jobs=args.jobs, roster=roster)
         seconds = time.perf_counter() - started
@@ -60,9 +86,20 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{len(graded)} notebooks of {args.students} students graded in {seconds:.1f} s with {args.jobs} job(s) "
           f"on {os.cpu_count()} cores: {per_notebook:.1f} s a notebook; {failed} check parts failed")
     print(f"a class of 200 handing in the same: about {200 * len(notebooks) * per_notebook / 3600:.1f} h here")
+    games = {}
+    for notebook in graded:
+        if notebook.games is not None and notebook.games.returns:
+            games.setdefault(notebook.notebook, []).append(notebook.games.seconds)
+    timeouts = sum("past their time limit" in (notebook.games.problem if notebook.games else "") for notebook in graded)
+    for name, seconds in sorted(games.items()):
+        test = AGENT_TESTS[Path(name).stem]
+        print(f"{name}: {len(seconds)} weights files played, {len(test.seeds)} games each in {min(seconds):.0f} to "
+              f"{max(seconds):.0f} s (the limit: {test.seconds_per_game * len(test.seeds):g} s)")
+    print(f"games past their time limit: {timeouts}")
     print(json.dumps({"students": args.students, "notebooks": [p.stem for p in notebooks], "jobs": args.jobs,
                       "cores": os.cpu_count(), "seconds": round(seconds, 1),
-                      "seconds_per_notebook": round(per_notebook, 2), "failed_parts": failed}))
+                      "seconds_per_notebook": round(per_notebook, 2), "failed_parts": failed, "timeouts": timeouts,
+                      "game_seconds": {name: [round(min(s), 1), round(max(s), 1)] for name, s in games.items()}}))
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 from pathlib import Path
 
+from rl_course.instructor.grade import demo_day
 from rl_course.instructor.grade.agent_games import play_submitted
 from rl_course.instructor.grade.answer_key import AnswerKey, instructor_notebooks, read_answer_key
 from rl_course.instructor.grade.collect import Submission, collect, lateness, student_key
@@ -98,6 +99,7 @@ class GradedNotebook:
     answers: list[Answer] = field(default_factory=list)
     handed_in: datetime | None = None  # when, by the platform or the file's time; None when not handed in
     late_by: timedelta | None = None  # how late against the deadline (0: late by the platform's mark only)
+    games: demo_day.Games | None = None  # the agent test's games (notebooks 05, 06), scored once the class has played
 
     @property
     def points(self) -> float:
@@ -134,12 +136,42 @@ def not_handed_in(student: str, key: AnswerKey) -> GradedNotebook:
     return not_graded(student, key, NOT_HANDED_IN, [Answer(q.name, q.points, "") for q in key.questions])
 
 
-def agent_test_grade(submission: Submission, key: AnswerKey, time_limit: float) -> Grade:
-    """The agent test's row: the weights file handed in with the notebook, played."""
+@dataclass(frozen=True)
+class DemoDay:
+    """How the agent tests are played and scored (:mod:`~rl_course.instructor.grade.demo_day`)."""
+
+    seeds: dict[str, tuple[int, ...]]  # the tracks each agent test plays, by notebook stem
+    scheme: str = "linear"
+    lab_weights: tuple[float, float] = (15.0, 35.0)  # the lab scheme's baseline and rank shares
+    time_limit: float | None = None  # seconds for one file's games; default: the test's per game, times the games
+
+
+def agent_test_grade(student: str, key: AnswerKey, games: demo_day.Games, points: float, demo: DemoDay) -> Grade:
+    """The agent test's row: the games of the file handed in, their points by the scheme, and what to look at."""
     test = key.agent_test
-    points, message = play_submitted(test, submission, time_limit)
-    return Grade(submission.student, key.name, AGENT_TEST, "played", points == test.points, points, test.points,
-                 message)
+    if games.problem and not games.returns:
+        message = games.problem
+    else:
+        returns = ", ".join(f"{value:.1f}" for value in games.returns)
+        message = (f"mean {games.mean:.1f} (standard error {games.standard_error:.1f}) over {len(games.returns)} "
+                   f"demo-day tracks (seeds {', '.join(map(str, games.seeds))}): {returns}; {points:g} of "
+                   f"{test.points:g} points by the {demo.scheme} scheme")
+        message += "".join(f"; {note}" for note in filter(None, [games.problem, *games.flags]))
+    return Grade(student, key.name, AGENT_TEST, "played", points == test.points, points, test.points, message)
+
+
+def score_agent_tests(graded: list[GradedNotebook], keys: dict, demo: DemoDay) -> None:
+    """With every game of the class played: the originality checks, the points by the scheme, the rows."""
+    for name, key in keys.items():
+        if isinstance(key, str) or not key.agent_test:
+            continue
+        notebooks = [notebook for notebook in graded if notebook.notebook == name and notebook.games is not None]
+        games = [notebook.games for notebook in notebooks]
+        demo_day.check_originality(games, key.agent_test)
+        scored = demo_day.points(games, key.agent_test, demo.scheme, demo.lab_weights)
+        for notebook in notebooks:
+            notebook.grades.append(agent_test_grade(notebook.student, key, notebook.games,
+                                                    scored[notebook.student], demo))
 
 
 def written_answers(raw: dict, key: AnswerKey) -> list[Answer]:
@@ -154,13 +186,13 @@ def written_answers(raw: dict, key: AnswerKey) -> list[Answer]:
 
 
 def grade_one(submission: Submission, key: AnswerKey, raw: dict, denied_reads: list[Path],
-              time_limit: float) -> GradedNotebook:
-    """Run one matched submission, grade each of its checks and its agent test, and collect its answers to the
-    questions."""
+              time_limit: float, demo: DemoDay) -> GradedNotebook:
+    """Run one matched submission, grade each of its checks, play its agent test (scored once the whole class has
+    played: :func:`score_agent_tests`), and collect its answers to the questions."""
     graded = (run_checks(submission, key, raw, denied_reads, time_limit) if key.checks
               else GradedNotebook(submission.student, key.name))
     if key.agent_test and not any(grade.check == AGENT_TEST for grade in graded.grades):  # not_graded has its row
-        graded.grades.append(agent_test_grade(submission, key, time_limit))
+        graded.games = play_submitted(key.agent_test, submission, demo.seeds[key.agent_test.notebook], demo.time_limit)
     graded.answers = written_answers(raw, key)
     graded.notes += release_notes(raw, key)
     return graded
@@ -228,7 +260,8 @@ def match(submissions: list[Submission], names: list[str]):
 
 def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_LIMIT,
           progress=lambda message: None, jobs: int = DEFAULT_JOBS, names: str | None = None,
-          roster: list[str] | None = None, deadline: datetime | None = None) -> list[GradedNotebook]:
+          roster: list[str] | None = None, deadline: datetime | None = None,
+          demo: DemoDay | None = None) -> list[GradedNotebook]:
     """Grade every notebook handed in under ``paths`` against the answer keys in ``instructor``.
 
     Args:
@@ -242,11 +275,13 @@ def grade(paths: list[Path], instructor: Path, time_limit: float = DEFAULT_TIME_
         roster: every student of the class: each gets a row for every notebook the class handed in (0, "not
             handed in", where theirs is missing), and a hand-in from no one listed is marked so.
         deadline: hand-ins after it are marked late, by how much (the platform's time, else the file's).
+        demo: the agent tests' demo-day tracks and scheme (default: new random tracks, the linear scheme).
     """
+    demo = demo or DemoDay(demo_day.demo_seeds(None, None))
     notebooks = instructor_notebooks(instructor)
     with tempfile.TemporaryDirectory(prefix="rl_course_collect_") as unpacked:
         collected = collect(paths, Path(unpacked), names)
-        graded = _grade_collected(collected.submissions, notebooks, time_limit, progress, jobs, deadline)
+        graded = _grade_collected(collected.submissions, notebooks, time_limit, progress, jobs, deadline, demo)
         graded += [GradedNotebook("(no student)", path.name, [], [
             f"{path.name}: no layout names its student; grade with --names REGEX, a regular expression whose group "
             "(?P<student>...) does"]) for path in collected.unnamed if path.suffix in (".ipynb", ".pt")]
@@ -274,7 +309,7 @@ def with_roster(graded: list[GradedNotebook], roster: list[str], notebooks: dict
 
 
 def _grade_collected(submissions: list[Submission], notebooks: dict[str, Path], time_limit: float, progress,
-                     jobs: int, deadline: datetime | None) -> list[GradedNotebook]:
+                     jobs: int, deadline: datetime | None, demo: DemoDay) -> list[GradedNotebook]:
     groups, graded = match(submissions, list(notebooks))
     denied_reads = [*notebooks.values(), *(submission.path.resolve() for submission in submissions)]
     keys: dict[str, AnswerKey | str] = {}  # an answer key, or why its notebook cannot be read
@@ -306,7 +341,7 @@ def _grade_collected(submissions: list[Submission], notebooks: dict[str, Path], 
     def run(submission: Submission, key: AnswerKey, raw: dict) -> GradedNotebook:
         progress(f"grading {submission.student}/{submission.name}")
         try:
-            return grade_one(submission, key, raw, denied_reads, time_limit)
+            return grade_one(submission, key, raw, denied_reads, time_limit, demo)
         except Exception as error:  # a defect of the grader's shows in this row, and the class is still graded
             return not_graded(submission.student, key, f"grading failed: {type(error).__name__}: {error}")
 
@@ -314,6 +349,7 @@ def _grade_collected(submissions: list[Submission], notebooks: dict[str, Path], 
         prepare_user_caches()
     with ThreadPoolExecutor(max_workers=jobs) as pool:  # threads wait; the kernels do the work
         graded += pool.map(lambda job: run(*job), runs)
+    score_agent_tests(graded, keys, demo)
     for notebook in graded:
         notebook.handed_in, notebook.late_by = when.get((notebook.student, notebook.notebook), (None, None))
     return graded

@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 
 from rl_course.arguments import positive_float, positive_int
-from rl_course.instructor.grade import DEFAULT_JOBS, DEFAULT_TIME_LIMIT, grade, hand_grades, report
+from rl_course.instructor.grade import DEFAULT_JOBS, DEFAULT_TIME_LIMIT, DemoDay, demo_day, grade, hand_grades, report
 from rl_course.instructor.grade.collect import CollectError, collect, read_deadline, read_roster
 from rl_course.instructor.release import DEFAULT_SOURCE
 
@@ -31,6 +31,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--deadline", default=None,
                         help="hand-ins after it are marked late, by how much: 2027-01-15T23:59 (this machine's time) "
                              "or with an offset, 2027-01-15T23:59+01:00")
+    parser.add_argument("--agent-seeds", default=None,
+                        help="the demo-day tracks the agent tests play: a range (31000-31009), a list (5,17,23) or a "
+                             "file of seeds kept out of the release; default: drawn at random at the first grading and "
+                             f"kept in {demo_day.SEED_FILE} beside the CSV, so that a regrade plays the same")
+    parser.add_argument("--agent-scheme", choices=demo_day.SCHEMES, default="linear",
+                        help="the agent tests' points: linear (in proportion to the mean, full marks at 300) or lab "
+                             "(the lab's baseline tiers and the rank among the class's own agents)")
+    parser.add_argument("--lab-weights", default="15,35",
+                        help="the lab scheme's baseline and rank shares (default: 15,35, as the lab weighs them)")
+    parser.add_argument("--games-time-limit", type=positive_float, default=None,
+                        help="seconds for one weights file's games (default: 60 a CarRacing game, 30 a walker's)")
     parser.add_argument("--hand-grades", type=Path, default=None,
                         help="the answers to grade by hand, with your points: read and kept by every regrade "
                              "(default: hand_grades.csv beside the CSV)")
@@ -50,7 +61,9 @@ def main(argv: list[str] | None = None) -> None:
         roster = read_roster(args.roster) if args.roster else None
         deadline = read_deadline(args.deadline) if args.deadline else None
         kept = hand_grades.read_hand_grades(hand_grades_path)
-    except (CollectError, hand_grades.HandGradesError) as error:
+        demo = DemoDay(demo_day.demo_seeds(args.agent_seeds, folder), args.agent_scheme,
+                       demo_day.parse_lab_weights(args.lab_weights), args.games_time_limit)
+    except (CollectError, hand_grades.HandGradesError, demo_day.DemoDayError) as error:
         parser.exit(2, f"grading failed: {error}\n")
     if not folder.is_dir():  # found now, not after grading the whole class
         parser.error(f"--out {args.out}: the folder {folder} does not exist; create it or write elsewhere")
@@ -59,7 +72,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         graded = grade(args.submissions, args.instructor, args.time_limit,
                        progress=lambda message: print(message, file=sys.stderr, flush=True), jobs=args.jobs,
-                       names=args.names, roster=roster, deadline=deadline)
+                       names=args.names, roster=roster, deadline=deadline, demo=demo)
     except (FileNotFoundError, CollectError) as error:
         parser.exit(2, f"grading failed: {error}\n")
     with tempfile.TemporaryDirectory() as unpacked:
@@ -73,6 +86,8 @@ def main(argv: list[str] | None = None) -> None:
     hand_grades.write_hand_grades(hand_grades_path, rows)
     report.write_csv(graded, args.out)
     feedback = report.write_feedback(graded, args.feedback or folder / "feedback")
+    for board in report.write_leaderboards(graded, demo, folder):
+        print(f"wrote {board}")
     print(report.summary(graded))
     print(f"\nwrote {len(feedback)} feedback files to {args.feedback or folder / 'feedback'}")
     to_grade = sum(row.points is None for row in rows)

@@ -129,10 +129,10 @@ def extract(archive: Path, folder: Path) -> Path:
 def handed_in(root: Path, patterns: list[re.Pattern]) -> tuple[list[HandedIn], list[Path]]:
     """Every file below ``root`` that a layout names a student for, and the files that none does."""
     files, unnamed = [], []
-    resolved_root = root.resolve()
     for path in sorted(root.rglob("*")):
         parts = path.relative_to(root).parts
-        if path.is_dir() or any(part in IGNORED or part.startswith(".") for part in parts):
+        skipped = any(part in IGNORED or part.startswith(".") for part in parts)
+        if skipped or (path.is_dir() and path.suffix != ".ipynb"):  # a folder named like a notebook: its row says so
             continue
         found = next(filter(None, (pattern.fullmatch("/".join(parts)) for pattern in patterns)), None)
         if found is None:
@@ -142,8 +142,16 @@ def handed_in(root: Path, patterns: list[re.Pattern]) -> tuple[list[HandedIn], l
         at = (datetime.strptime(groups["timestamp"], TIMESTAMP) if groups.get("timestamp")
               else datetime.fromtimestamp(path.lstat().st_mtime))
         files.append(HandedIn(groups["student"].strip(), groups.get("file") or path.name, path.absolute(),
-                              path.resolve().is_relative_to(resolved_root), at, bool(groups.get("late"))))
+                              within_own(path, root, parts), at, bool(groups.get("late"))))
     return files, unnamed
+
+
+def within_own(path: Path, root: Path, parts: tuple[str, ...]) -> bool:
+    """Whether the file leads to the student's own hand-in: inside the student's folder (the first one below the
+    root), or, in a flat download, the file itself and no link (a link there leads to another's file or out)."""
+    if len(parts) > 1:
+        return path.resolve().is_relative_to((root / parts[0]).resolve())
+    return not path.is_symlink()
 
 
 def latest_attempts(files: list[HandedIn]) -> list[HandedIn]:

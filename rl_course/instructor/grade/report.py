@@ -11,7 +11,8 @@ from itertools import groupby
 from pathlib import Path
 
 from rl_course.files import atomic_write
-from rl_course.instructor.grade import GradedNotebook
+from rl_course.graded_agent import AGENT_TESTS
+from rl_course.instructor.grade import AGENT_TEST, GradedNotebook, demo_day
 
 COLUMNS = ("student", "notebook", "check", "part", "passed", "points", "max_points", "message")
 
@@ -134,6 +135,20 @@ def write_feedback(graded: list[GradedNotebook], folder: Path) -> list[Path]:
         text = feedback_text(notebook)
         atomic_write(path, lambda temporary, text=text: temporary.write_text(text, encoding="utf-8"))
         written.append(path)
+    return written
+
+
+def write_leaderboards(graded: list[GradedNotebook], demo, folder: Path) -> list[Path]:
+    """A leaderboard (CSV and page, :func:`~rl_course.instructor.grade.demo_day.write_leaderboard`) for each agent
+    test the class played; the paths written."""
+    written = []
+    for name in sorted({notebook.notebook for notebook in graded if notebook.games is not None}):
+        notebooks = [notebook for notebook in graded if notebook.notebook == name and notebook.games is not None]
+        test = AGENT_TESTS[Path(name).stem]
+        scored = {notebook.student: next(grade.points for grade in notebook.grades if grade.check == AGENT_TEST)
+                  for notebook in notebooks}
+        written += demo_day.write_leaderboard([notebook.games for notebook in notebooks], test, scored,
+                                              demo.seeds[test.notebook], demo.scheme, Path(folder))
     return written
 
 

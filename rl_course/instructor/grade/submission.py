@@ -43,7 +43,7 @@ def read_json(submission: Submission) -> dict:
     """The submitted notebook's JSON, checked to have a notebook's shape; else NotGradable, with the reason."""
     path = submission.path
     if not submission.inside:
-        raise NotGradable(f"a link to {path.resolve()}, outside the submissions folder: not followed")
+        raise NotGradable(f"a link to {path.resolve()}, outside its student's hand-in: not followed")
     if path.is_dir():
         raise NotGradable("a folder, not a notebook file")
     try:
