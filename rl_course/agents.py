@@ -487,6 +487,11 @@ class TrainingRun:
         self.snapshot_dir, self.snapshot_names = snapshot_dir, snapshot_names
         self.bar = tqdm(total=total_steps, initial=agent.total_time_step, disable=not progress, unit="step",
                         mininterval=0.1 if sys.stderr.isatty() else 60)  # a log file gets a line a minute
+        self.live = None  # in a notebook, the evaluations drawn as they arrive, beside the bar
+        if progress and eval_every:
+            from rl_course import plotting  # matplotlib, loaded where a run draws
+            if plotting.in_notebook():
+                self.live = plotting.LiveEvaluations(f"{type(agent).__name__}: evaluations so far")
         self.last_checkpoint = agent.total_time_step
         self.started = time.perf_counter()
 
@@ -534,6 +539,8 @@ class TrainingRun:
         result = agent.evaluate(self.eval_seeds, self.eval_env)
         agent.metrics.log(agent.total_time_step, eval_return=result.mean, eval_episodes=len(self.eval_seeds),
                           train_seconds=agent.train_seconds)
+        if self.live is not None:
+            self.live.update(*agent.metrics.series("eval_return"))
         if self.snapshot_dir is not None:
             agent.save(Path(self.snapshot_dir) / f"step{agent.total_time_step}.pt", self.snapshot_names)
         self.started = time.perf_counter()

@@ -34,7 +34,7 @@ class AgentTest:
     points: float
     full_marks_at: float  # the mean score that earns every point; below it, points in proportion, none at 0
     frames_per_step: int  # the game's frames in one agent step (its action repeat), for the lab's "Length"
-    seconds_per_game: float  # the grader's time for one game: several times a game's own on a loaded core
+    seconds_per_game: float  # the grader's time for one game: many times a whole game's own on a loaded core
 
     def describe(self) -> str:
         return (f"practice: the test's {len(self.seeds)} games here (seeds {self.seeds[0]:,} to {self.seeds[-1]:,}); "
@@ -49,8 +49,8 @@ class AgentTest:
 
 TEST_SEEDS = tuple(range(pretrained.DEFAULT_EVALUATION_SEED, pretrained.DEFAULT_EVALUATION_SEED + 10))
 AGENT_TESTS = {test.notebook: test for test in (
-    AgentTest("05_td3_carracing", "carracing-td3", "td3_carracing_actor.pt", TEST_SEEDS, 5, 300, 4, 60),
-    AgentTest("06_td3_bipedal", "bipedal-td3", "td3_bipedal_actor.pt", TEST_SEEDS, 5, 300, 1, 30),
+    AgentTest("05_td3_carracing", "carracing-td3", "td3_carracing_actor.pt", TEST_SEEDS, 5, 300, 4, 30),
+    AgentTest("06_td3_bipedal", "bipedal-td3", "td3_bipedal_actor.pt", TEST_SEEDS, 5, 300, 1, 15),
 )}
 
 

@@ -114,3 +114,33 @@ def plot_q_table(q_table: np.ndarray, tiles: np.ndarray, arrows: str = FROZENLAK
     ax.set_yticks([])
     ax.set_title(title)
     return fig
+
+
+def in_notebook() -> bool:
+    """Whether this runs in a Jupyter kernel, where a figure can be shown while a cell still runs."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return False
+    shell = get_ipython()
+    return shell is not None and hasattr(shell, "kernel")
+
+
+class LiveEvaluations:
+    """A run's evaluation returns drawn as they arrive: one figure below the progress bar, updated in place (what
+    TensorBoard shows a run's scalars); the saved notebook keeps the last one."""
+
+    def __init__(self, title: str):
+        self.title, self.handle = title, None
+        self.fig = new_figure((5.5, 2.6))
+        self.ax = self.fig.subplots()
+
+    def update(self, steps: np.ndarray, returns: np.ndarray) -> None:
+        from IPython.display import display
+        self.ax.clear()
+        self.ax.plot(steps, returns, marker="o", ms=3)
+        self.ax.set(xlabel="agent steps", ylabel="evaluation return", title=self.title)
+        if self.handle is None:  # shown at the first evaluation, not as an empty frame before it
+            self.handle = display(self.fig, display_id=True)
+        else:
+            self.handle.update(self.fig)

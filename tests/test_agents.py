@@ -417,3 +417,25 @@ def test_the_ablation_switches_are_the_constructors_and_the_policy_delay_has_one
     twin = td3.build_td3_agent(gym.make("Pendulum-v1"), h, 100, seed=0)
     with pytest.raises(ValueError, match="twin_q False there, True here"):  # a resume keeps its ablation
         twin.load_checkpoint(tmp_path / "single.pt")
+
+
+def test_in_a_notebook_a_run_draws_its_evaluations_as_they_arrive_in_one_figure(monkeypatch):
+    import IPython.display
+
+    from rl_course import plotting
+    shown = []
+
+    class Handle:  # what IPython's display(..., display_id=True) returns: the output to update in place
+        def update(self, figure):
+            shown.append(("update", len(figure.axes[0].lines[0].get_xdata())))
+
+    monkeypatch.setattr(plotting, "in_notebook", lambda: True)
+    monkeypatch.setattr(IPython.display, "display",
+                        lambda figure, display_id: shown.append(("display", len(figure.axes[0].lines[0].get_xdata())))
+                        or Handle())
+    make_dqn().train(300, warmup_steps=100, eval_every=100, eval_seeds=[0], eval_env=gym.make("CartPole-v1"))
+    assert shown == [("display", 1), ("update", 2), ("update", 3)]  # one figure, shown at the first evaluation
+    monkeypatch.setattr(plotting, "in_notebook", lambda: False)
+    shown.clear()
+    make_dqn().train(200, warmup_steps=100, eval_every=100, eval_seeds=[0], eval_env=gym.make("CartPole-v1"))
+    assert shown == []  # a script or a log file gets the progress bar alone

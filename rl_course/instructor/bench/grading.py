@@ -91,15 +91,15 @@ def main(argv: list[str] | None = None) -> None:
         if notebook.games is not None and notebook.games.returns:
             games.setdefault(notebook.notebook, []).append(notebook.games.seconds)
     timeouts = sum("past their time limit" in (notebook.games.problem if notebook.games else "") for notebook in graded)
-    for name, seconds in sorted(games.items()):
+    for name, times in sorted(games.items()):
         test = AGENT_TESTS[Path(name).stem]
-        print(f"{name}: {len(seconds)} weights files played, {len(test.seeds)} games each in {min(seconds):.0f} to "
-              f"{max(seconds):.0f} s (the limit: {test.seconds_per_game * len(test.seeds):g} s)")
+        print(f"{name}: {len(times)} weights files played, {len(test.seeds)} games each in {min(times):.0f} to "
+              f"{max(times):.0f} s (the limit: {test.seconds_per_game * len(test.seeds):g} s)")
     print(f"games past their time limit: {timeouts}")
     print(json.dumps({"students": args.students, "notebooks": [p.stem for p in notebooks], "jobs": args.jobs,
                       "cores": os.cpu_count(), "seconds": round(seconds, 1),
                       "seconds_per_notebook": round(per_notebook, 2), "failed_parts": failed, "timeouts": timeouts,
-                      "game_seconds": {name: [round(min(s), 1), round(max(s), 1)] for name, s in games.items()}}))
+                      "game_seconds": {name: [round(min(t), 1), round(max(t), 1)] for name, t in games.items()}}))
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--lab-weights", default="15,35",
                         help="the lab scheme's baseline and rank shares (default: 15,35, as the lab weighs them)")
     parser.add_argument("--games-time-limit", type=positive_float, default=None,
-                        help="seconds for one weights file's games (default: 60 a CarRacing game, 30 a walker's)")
+                        help="seconds for one weights file's games (default: 30 a CarRacing game, 15 a walker's)")
     parser.add_argument("--hand-grades", type=Path, default=None,
                         help="the answers to grade by hand, with your points: read and kept by every regrade "
                              "(default: hand_grades.csv beside the CSV)")
