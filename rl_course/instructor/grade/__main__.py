@@ -56,6 +56,10 @@ def main(argv: list[str] | None = None) -> None:
                         help=f"submissions run at once, each in its own kernel (default: {DEFAULT_JOBS}, one per core)")
     args = parser.parse_args(argv)
     folder = args.out.parent if str(args.out.parent) else Path(".")
+    if not folder.is_dir():  # found now, not after grading the whole class
+        parser.error(f"--out {args.out}: the folder {folder} does not exist; create it or write elsewhere")
+    if args.out.is_dir() or not os.access(folder, os.W_OK):
+        parser.error(f"--out {args.out}: cannot write a file there; name a CSV file in a folder you can write to")
     hand_grades_path = args.hand_grades or folder / "hand_grades.csv"
     try:  # read before a class is graded: a mistake in them is told now
         roster = read_roster(args.roster) if args.roster else None
@@ -65,10 +69,6 @@ def main(argv: list[str] | None = None) -> None:
                        demo_day.parse_lab_weights(args.lab_weights), args.games_time_limit)
     except (CollectError, hand_grades.HandGradesError, demo_day.DemoDayError) as error:
         parser.exit(2, f"grading failed: {error}\n")
-    if not folder.is_dir():  # found now, not after grading the whole class
-        parser.error(f"--out {args.out}: the folder {folder} does not exist; create it or write elsewhere")
-    if args.out.is_dir() or not os.access(folder, os.W_OK):
-        parser.error(f"--out {args.out}: cannot write a file there; name a CSV file in a folder you can write to")
     try:
         graded = grade(args.submissions, args.instructor, args.time_limit,
                        progress=lambda message: print(message, file=sys.stderr, flush=True), jobs=args.jobs,
