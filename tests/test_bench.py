@@ -69,3 +69,13 @@ def test_grading_benchmark_grades_a_generated_class_and_prints_its_figures():
     assert done.returncode == 0, done.stderr[-2000:]
     figures = json.loads(done.stdout.strip().splitlines()[-1])
     assert figures["students"] == 2 and figures["failed_parts"] == 0 and figures["seconds"] > 0
+
+
+def test_homework_benchmark_trains_evaluates_on_unseen_tracks_and_prints_its_figures():
+    done = subprocess.run([sys.executable, "-m", "rl_course.instructor.bench", "homework", "06_td3_bipedal",
+                           "--seeds", "0", "--max-steps", "200", "--every", "100"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    assert [step for step, _, _ in figures["runs"][0]["evaluations"]] == [100, 200]
+    assert figures["runs"][0]["reached_step"] is None  # 200 steps: no walker walks yet

@@ -31,8 +31,8 @@ def test_each_check_accepts_the_solution(check_function, solution, capsys):
     (lambda raw, low, high: torch.tanh(raw) * high, "scales tanh by high only"),
     (lambda raw, low, high: ddpg.squash_to_bounds(raw, low, high).detach(), "carry no gradient"),
     (lambda raw, low, high: low + torch.sigmoid(raw) * (high - low), "squashes with a sigmoid"),
-    (lambda raw, low, high: low + (torch.tanh(raw) + 1) * (high - low), "outside the bounds"),
-    (lambda raw, low, high: torch.tanh(raw) * (high - low) / 2, "outside the bounds"),
+    (lambda raw, low, high: low + (torch.tanh(raw) + 1) * (high - low), "mind the / 2"),
+    (lambda raw, low, high: torch.tanh(raw) * (high - low) / 2, "the + low"),
 ])
 def test_squash_to_bounds_names_the_mistake(mistake, phrase):
     caught(check.squash_to_bounds, mistake, phrase)

@@ -206,7 +206,8 @@ def test_dqn_update_accepts_huber_or_squared_error(capsys):
     (update(gather=False), "of the action taken"),
     (update(item=False), "loss.item()"),
     (update(step=False), "did not change"),
-    (update(zero_grad=False, zero_grad_before_step=True), "did not change"),
+    (update(zero_grad=False, zero_grad_before_step=True), "call optimizer.zero_grad() before loss.backward() (not "
+                                                          "between backward and step)"),
     (update(states="next_observations"), "the observations the actions were taken in"),
     (update(loss_fn=lambda q, targets: F.smooth_l1_loss(q, targets, reduction="sum")), "sums the loss"),
     (update(loss_fn=lambda q, targets: F.mse_loss(q, targets, reduction="sum")), "sums the loss"),

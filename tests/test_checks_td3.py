@@ -172,6 +172,15 @@ class NoTargetUpdate(td3_carracing.TD3Agent):
         pass
 
 
+class TargetsMovedTwice(td3_carracing.TD3Agent):
+    """Moves the targets itself, as well as the base class's update does after it."""
+
+    def update_behavior_network(self):
+        losses = super().update_behavior_network()
+        self.update_target_network()
+        return losses
+
+
 class CriticOnce(ThroughCritic):
     def update_behavior_network(self):
         batch = self.replay_buffer.sample(self.batch_size, self.rng)
@@ -260,6 +269,7 @@ def test_update_with_no_switch_is_right(capsys):
     (ActorWrongSign, "actor_net differs from TD3's; the actor climbs critic 1"),
     (WithoutSaturationPenalty, "actor_net differs from TD3's; .* plus self.saturation_penalty"),
     (NoTargetUpdate, "the target networks did not move"),
+    (TargetsMovedTwice, "TD3BaseAgent.update already calls update_target_network after your update_behavior_network"),
     (CriticOnce, "critic_net2 did not change at step 1"),
     (Unsmoothed, "critic_net1 differs from TD3's; the critics learn from the clipped double-Q target with smoothed"),
     (update_with(heeds_twin_q=False), "with twin_q = False: critic_net2 changed at step 1"),

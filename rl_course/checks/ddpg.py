@@ -34,7 +34,9 @@ def squash_to_bounds(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: scales tanh by high only; with low != -high the map is "
                              "low + (tanh + 1) (high - low) / 2")
     if (actions < low - 1e-6).any() or (actions > high + 1e-6).any():
-        raise AssertionError(f"{name}: actions outside the bounds [low, high]; squash the raw output with tanh first")
+        raise AssertionError(f"{name}: actions outside the bounds [low, high]; tanh(raw) lies in [-1, 1], and "
+                             "low + (tanh(raw) + 1) * (high - low) / 2 maps it onto [low, high] (mind the / 2 and "
+                             "the + low)")
     if close(actions.detach().numpy(), key["clamped"], atol=1e-5):
         raise AssertionError(f"{name}: clamping has zero gradient outside the bounds, so a saturated actor "
                              "stops learning; squash with tanh, then map [-1, 1] onto [low, high]")

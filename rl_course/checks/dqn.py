@@ -181,7 +181,8 @@ def dqn_update(student, seed: int = 0) -> None:
     loss = run_student(student, student_net, fresh_sgd(student_net), batch, targets.clone(), max_grad_norm)
     after = flat_parameters(student_net)
     if equal(after, flat_parameters(q_net)):
-        raise AssertionError(f"{name}: the Q-network did not change; call loss.backward() and optimizer.step()")
+        raise AssertionError(f"{name}: the Q-network did not change; call optimizer.zero_grad() before "
+                             "loss.backward() (not between backward and step), then optimizer.step()")
     matches_mse = close(after, key["mse"], atol=1e-6)
     if not matches_mse:
         expect(after, key["huber"], what=f"{name}: the weights after one step", atol=1e-6, mistakes=key["mistakes"])

@@ -236,6 +236,12 @@ def _check_updates(name: str, student, expected: dict, setting: str, twin_q: boo
         if delayed and close(got["target_actor_net"], before["target_actor_net"]):
             raise AssertionError(f"{name}: the target networks did not move at step {step}; keep "
                                  "TD3BaseAgent.update_target_network (soft updates every policy_delay steps)")
+        online = [network for network in got if not network.startswith("target_")]
+        if all(close(got[network], expected[step][network], atol=1e-6) for network in online) and not all(
+                close(got[network], expected[step][network], atol=1e-6) for network in got):
+            raise AssertionError(f"{name}: after step {step} every online network is TD3's but the target networks "
+                                 "moved otherwise: TD3BaseAgent.update already calls update_target_network after "
+                                 "your update_behavior_network; do not move the targets yourself")
         for network in got:
             if not close(got[network], expected[step][network], atol=1e-6):
                 raise AssertionError(f"{name}: after step {step}, {network} differs from TD3's; "

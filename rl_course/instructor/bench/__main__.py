@@ -8,6 +8,7 @@ import sys
 
 BENCHMARKS = {"buffers": "rl_course.instructor.bench.buffers", "carracing": "rl_course.instructor.bench.carracing",
               "cartpole": "rl_course.instructor.bench.cartpole", "grading": "rl_course.instructor.bench.grading",
+              "homework": "rl_course.instructor.bench.homework",
               "runs": "rl_course.instructor.bench.runs"}
 
 

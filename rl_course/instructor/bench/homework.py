@@ -1,0 +1,74 @@
+"""How long a student's run takes to reach the agent test's baseline (a mean of 300) on tracks nobody saw.
+
+    python -m rl_course.instructor bench homework 05_td3_carracing --seeds 0 1 2 [--max-steps 30000] [--threads 1]
+
+The notebook's agent (the registry entry's recipe, built by the library from the lessons: the reference
+solution of every TODO) trains from each seed as the notebook trains it, and every ``--every`` agent steps
+drives 10 unseen tracks (seeds from 60,000: no notebook, evaluation, validation or test uses them); the run
+stops once two evaluations in a row reach the baseline, or at ``--max-steps``. Printed per seed: the first
+agent step at which the mean reached 300, its minutes of training (evaluations excluded) on this machine and
+its threads, and every evaluation; the last line is the JSON of all seeds. Run seeds one at a time, or two at
+a time with one thread each, on an otherwise idle machine: the minutes are wall-clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import torch
+
+from rl_course import pretrained, td3
+from rl_course.arguments import positive_int
+from rl_course.graded_agent import AGENT_TESTS
+
+UNSEEN_TRACKS = range(60_000, 60_010)
+BASELINE = 300
+
+
+def reach_baseline(notebook: str, seed: int, max_steps: int, every: int) -> dict:
+    """One seed's run: the evaluations ``(step, training minutes, mean)`` and the first step at the baseline."""
+    entry = pretrained.entry_of(AGENT_TESTS[notebook].entry)
+    h = entry["hyperparameters"]
+    env = pretrained.make_env(entry, **entry.get("train_env_kwargs", {}))
+    agent = td3.build_td3_agent(env, h, entry["steps"], seed)
+    eval_env, evaluations, reached = pretrained.make_env(entry), [], None
+    started = time.perf_counter()
+    for end in range(every, max_steps + 1, every):
+        agent.train(end, warmup_steps=h["warmup_steps"], update_every=h.get("update_every", 1), progress=False)
+        mean = agent.evaluate(UNSEEN_TRACKS, eval_env).mean
+        evaluations.append((end, round(agent.train_seconds / 60, 1), round(mean, 1)))
+        print(f"{notebook} seed {seed}: step {end:,}, {agent.train_seconds / 60:.1f} min, unseen tracks {mean:.1f}",
+              flush=True)
+        if reached is None and mean >= BASELINE:
+            reached = evaluations[-1]
+        elif reached is not None and mean >= BASELINE:
+            break  # two in a row at the baseline
+        elif reached is not None:
+            reached = None  # it fell back below: the baseline is not held yet
+    return {"seed": seed, "reached_step": reached[0] if reached else None,
+            "reached_minutes": reached[1] if reached else None, "evaluations": evaluations,
+            "wall_minutes": round((time.perf_counter() - started) / 60, 1)}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m rl_course.instructor bench homework",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("notebook", choices=sorted(AGENT_TESTS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--max-steps", type=positive_int, default=30_000)
+    parser.add_argument("--every", type=positive_int, default=2_500)
+    parser.add_argument("--threads", type=positive_int, default=1)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    runs = [reach_baseline(args.notebook, seed, args.max_steps, args.every) for seed in args.seeds]
+    for run in runs:
+        where = (f"agent step {run['reached_step']:,}, {run['reached_minutes']} min of training"
+                 if run["reached_step"] else f"not within {args.max_steps:,} agent steps")
+        print(f"seed {run['seed']}: the baseline of {BASELINE} on unseen tracks first held at {where}")
+    print(json.dumps({"notebook": args.notebook, "threads": args.threads, "runs": runs}))
+
+
+if __name__ == "__main__":
+    main()
