@@ -1,4 +1,5 @@
-"""Training budgets: quick for tests, lab for a lab session, full to reproduce the shipped runs.
+"""Training budgets: quick for tests, lab for a lab session, homework for a longer run of one's own, full for the
+course's own runs.
 
 A notebook asks for a training length once, in its setup cell::
 
@@ -11,7 +12,10 @@ The environment variable ``RL_COURSE_BUDGET`` selects the budget:
   set (see ``notebooks/conftest.py``), so ``pytest --nbval`` takes minutes;
 - ``lab``, the default: each notebook's own trainings and experiments take at
   most 20 minutes of a 2-core laptop CPU, and show learning;
-- ``full``: the course's own runs at their length, hours for notebooks 03, 05 and 06.
+- ``homework``: opt-in, where a notebook offers it (05): the run that reaches the graded agent test's baseline,
+  checkpointed as it goes, so that running its cell again continues it; elsewhere the lab budget;
+- ``full``: the course's long runs, hours for notebooks 05 and 07 (the shipped runs themselves in 01, 02, 04,
+  05 and 07; in 03 and 06 longer runs than the lab's, shorter than the shipped ones).
 
 A notebook whose full runs already fit the lab's 20 minutes gives no ``lab``
 value: there the lab budget is the full one.
@@ -23,13 +27,13 @@ import os
 from dataclasses import dataclass
 
 ENV_VAR = "RL_COURSE_BUDGET"
-BUDGETS = ("quick", "lab", "full")
+BUDGETS = ("quick", "lab", "homework", "full")
 DEFAULT = "lab"
 
 
 @dataclass(frozen=True)
 class Budget:
-    """Which training budget this run uses: ``"quick"``, ``"lab"`` or ``"full"``."""
+    """Which training budget this run uses: ``"quick"``, ``"lab"``, ``"homework"`` or ``"full"``."""
 
     name: str
 
@@ -38,11 +42,14 @@ class Budget:
             raise ValueError(f"{ENV_VAR} must be one of {', '.join(map(repr, BUDGETS))}, got {self.name!r}; "
                              f"set it with e.g. `export {ENV_VAR}=quick`.")
 
-    def pick(self, *, quick, full, lab=None):
-        """The value for this budget: ``quick``, ``lab`` (``full`` when not given) or ``full``."""
+    def pick(self, *, quick, full, lab=None, homework=None):
+        """The value for this budget: ``quick``, ``lab`` (``full`` when not given), ``homework`` (the lab's when
+        not given) or ``full``."""
         if self.name == "quick":
             return quick
-        if self.name == "lab" and lab is not None:
+        if self.name == "homework" and homework is not None:
+            return homework
+        if self.name in ("lab", "homework") and lab is not None:
             return lab
         return full
 

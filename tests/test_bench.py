@@ -78,4 +78,4 @@ def test_homework_benchmark_trains_evaluates_on_unseen_tracks_and_prints_its_fig
     assert done.returncode == 0, done.stderr[-2000:]
     figures = json.loads(done.stdout.strip().splitlines()[-1])
     assert [step for step, _, _ in figures["runs"][0]["evaluations"]] == [100, 200]
-    assert figures["runs"][0]["reached_step"] is None  # 200 steps: no walker walks yet
+    assert figures["runs"][0]["first_step"] is None is figures["runs"][0]["held_step"]  # no walker walks yet

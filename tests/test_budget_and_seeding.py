@@ -25,7 +25,7 @@ def test_the_lab_budget_is_the_default_and_is_the_full_one_where_a_notebook_give
 
 def test_a_misspelt_budget_says_how_to_fix_it(monkeypatch):
     monkeypatch.setenv("RL_COURSE_BUDGET", "fast")
-    with pytest.raises(ValueError, match="must be one of 'quick', 'lab', 'full', got 'fast'"):
+    with pytest.raises(ValueError, match="must be one of 'quick', 'lab', 'homework', 'full', got 'fast'"):
         rl_course.budget()
 
 
@@ -72,3 +72,11 @@ def test_seed_everything_repeats_python_numpy_and_torch():
 def test_seed_everything_rejects_bad_seeds(bad):
     with pytest.raises(ValueError, match="non-negative integer"):
         rl_course.seed_everything(bad)
+
+
+def test_the_homework_budget_takes_its_own_value_where_a_notebook_gives_one_and_the_lab_s_elsewhere():
+    homework = rl_course.Budget("homework")
+    assert homework.pick(quick=1, lab=2, homework=3, full=4) == 3
+    assert homework.pick(quick=1, lab=2, full=4) == 2  # a notebook that offers no homework run: its lab run
+    assert homework.pick(quick=1, full=4) == 4  # and where the lab's is the full one, that
+    assert rl_course.Budget("lab").pick(quick=1, lab=2, homework=3, full=4) == 2

@@ -6,9 +6,10 @@ The notebook's agent (the registry entry's recipe, built by the library from the
 solution of every TODO) trains from each seed as the notebook trains it, and every ``--every`` agent steps
 drives 10 unseen tracks (seeds from 60,000: no notebook, evaluation, validation or test uses them); the run
 stops once two evaluations in a row reach the baseline, or at ``--max-steps``. Printed per seed: the first
-agent step at which the mean reached 300, its minutes of training (evaluations excluded) on this machine and
-its threads, and every evaluation; the last line is the JSON of all seeds. Run seeds one at a time, or two at
-a time with one thread each, on an otherwise idle machine: the minutes are wall-clock.
+agent step at which the mean reached 300, the first from which two evaluations in a row did, their minutes of
+training (evaluations excluded) on this machine and its threads, and every evaluation; the last line is the
+JSON of all seeds. Run seeds one at a time, or two at a time with one thread each, on an otherwise idle
+machine: the minutes are wall-clock.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from itertools import pairwise
 
 import torch
 
@@ -33,7 +35,7 @@ def reach_baseline(notebook: str, seed: int, max_steps: int, every: int) -> dict
     h = entry["hyperparameters"]
     env = pretrained.make_env(entry, **entry.get("train_env_kwargs", {}))
     agent = td3.build_td3_agent(env, h, entry["steps"], seed)
-    eval_env, evaluations, reached = pretrained.make_env(entry), [], None
+    eval_env, evaluations = pretrained.make_env(entry), []
     started = time.perf_counter()
     for end in range(every, max_steps + 1, every):
         agent.train(end, warmup_steps=h["warmup_steps"], update_every=h.get("update_every", 1), progress=False)
@@ -41,15 +43,19 @@ def reach_baseline(notebook: str, seed: int, max_steps: int, every: int) -> dict
         evaluations.append((end, round(agent.train_seconds / 60, 1), round(mean, 1)))
         print(f"{notebook} seed {seed}: step {end:,}, {agent.train_seconds / 60:.1f} min, unseen tracks {mean:.1f}",
               flush=True)
-        if reached is None and mean >= BASELINE:
-            reached = evaluations[-1]
-        elif reached is not None and mean >= BASELINE:
-            break  # two in a row at the baseline
-        elif reached is not None:
-            reached = None  # it fell back below: the baseline is not held yet
-    return {"seed": seed, "reached_step": reached[0] if reached else None,
-            "reached_minutes": reached[1] if reached else None, "evaluations": evaluations,
+        if held(evaluations):
+            break
+    first = next((evaluation for evaluation in evaluations if evaluation[2] >= BASELINE), None)
+    kept = held(evaluations)
+    return {"seed": seed, "first_step": first and first[0], "first_minutes": first and first[1],
+            "held_step": kept and kept[0], "held_minutes": kept and kept[1], "evaluations": evaluations,
             "wall_minutes": round((time.perf_counter() - started) / 60, 1)}
+
+
+def held(evaluations: list[tuple]) -> tuple | None:
+    """The first evaluation at the baseline whose next one is at it too: where the run holds it."""
+    return next((one for one, following in pairwise(evaluations)
+                 if one[2] >= BASELINE and following[2] >= BASELINE), None)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -64,9 +70,11 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(args.threads)
     runs = [reach_baseline(args.notebook, seed, args.max_steps, args.every) for seed in args.seeds]
     for run in runs:
-        where = (f"agent step {run['reached_step']:,}, {run['reached_minutes']} min of training"
-                 if run["reached_step"] else f"not within {args.max_steps:,} agent steps")
-        print(f"seed {run['seed']}: the baseline of {BASELINE} on unseen tracks first held at {where}")
+        first = (f"first reached at agent step {run['first_step']:,} ({run['first_minutes']} min of training)"
+                 if run["first_step"] else f"not reached within {args.max_steps:,} agent steps")
+        kept = (f"held (two evaluations in a row) from {run['held_step']:,} ({run['held_minutes']} min)"
+                if run["held_step"] else "not held within the run")
+        print(f"seed {run['seed']}: the baseline of {BASELINE} on unseen tracks {first}; {kept}")
     print(json.dumps({"notebook": args.notebook, "threads": args.threads, "runs": runs}))
 
 
