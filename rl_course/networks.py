@@ -35,12 +35,6 @@ class QNetwork(nn.Module):
         return self.body(observations.float())
 
 
-def _squash_and_critic_value():
-    """Notebook 04's ``squash_to_bounds`` and ``critic_value``, loaded where an actor or critic is built."""
-    from rl_course.lessons.ddpg import critic_value, squash_to_bounds
-    return squash_to_bounds, critic_value
-
-
 class Actor(nn.Module):
     """Deterministic policy mu(s): ``(batch, obs_dim)`` -> actions ``(batch, action_dim)`` within [low, high].
 
@@ -55,7 +49,8 @@ class Actor(nn.Module):
         self.register_buffer("action_high", high)
         self.input_shape = (obs_dim,)
         self.body = mlp([obs_dim, *hidden, len(low)])
-        self.squash = _squash_and_critic_value()[0]
+        from rl_course.lessons.ddpg import squash_to_bounds  # notebook 04's lesson, loaded where an actor is built
+        self.squash = squash_to_bounds
 
     def encode(self, observations: torch.Tensor) -> torch.Tensor:
         check_input(observations, self.input_shape, type(self).__name__)
@@ -76,7 +71,8 @@ class Critic(nn.Module):
         super().__init__()
         self.input_shape, self.action_dim = (obs_dim,), action_dim
         self.body = mlp([obs_dim + action_dim, *hidden, 1])
-        self.critic_value = _squash_and_critic_value()[1]
+        from rl_course.lessons.ddpg import critic_value  # notebook 04's lesson, loaded where a critic is built
+        self.critic_value = critic_value
 
     def encode(self, observations: torch.Tensor) -> torch.Tensor:
         check_input(observations, self.input_shape, type(self).__name__)
