@@ -19,8 +19,13 @@ short runs of the entry's recipe with a change or two (``n_step``, ``shift``, ``
 exploration schedule), chosen between before a long run is spent on one. Its ``recipe`` (settings over
 the entry's) keeps the recipe it started from when the entry's changes after it; its runs keep their
 exploration schedule (``"constant_noise": false``) and end with a test on ``test_episodes`` tracks from
-``test_seed``, on the task's own reward, its mean kept as ``test_return``:
-``python -m rl_course.pretrained ablate NAME --block pilots``.
+``test_seed``, on the task's own reward, its mean kept as ``test_return`` (and a car's mean speed as
+``test_speed``): ``python -m rl_course.pretrained ablate NAME --block pilots``.
+
+The entry's ``"decline"`` block has the pilots' shape, run longer: the entry's recipe against changes
+that could each stop a long run's late decline (the learning rates' decay ``lr_end_fraction``, the
+critics' ``critic_layer_norm`` and ``critic_weight_decay``, the targets' rate ``tau``), each tested on
+tracks of its own: ``python -m rl_course.pretrained ablate NAME --block decline``.
 """
 
 from __future__ import annotations
@@ -37,8 +42,9 @@ from rl_course.lessons.ddpg import deterministic_policy
 
 AGENT_SWITCHES = ("twin_q", "target_smoothing")
 HYPERPARAMETER_SWITCHES = ("policy_delay", "noise_sigma", "saturation_penalty", "n_step", "shift", "batch_size",
-                           "noise_sigma_end", "noise_decay_from", "noise_decay_until")
-BLOCKS = ("ablations", "pilots")
+                           "noise_sigma_end", "noise_decay_from", "noise_decay_until", "tau", "lr_end_fraction",
+                           "critic_layer_norm", "critic_weight_decay")
+BLOCKS = ("ablations", "pilots", "decline")
 SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
 # what each run keeps: its evaluations, its training episodes (the lab's TensorBoard curve: the training
 # reward, with exploration noise) and critic 1's loss, logged every 100 steps: an actor step for a policy delay
@@ -46,7 +52,9 @@ SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
 LOGGED = ("eval_return", "episode_return", "critic_loss1")
 # what diagnose measures at a run's end, each the quantity one trick acts on
 DIAGNOSTICS = ("estimated_value", "true_value", "roughness", "steering_spread", "useful_fraction")
-TESTED = "test_return"  # what a block with test_episodes keeps besides: the mean of its test
+# what a block with test_episodes keeps besides: its test's mean return (and on CarRacing the car's mean speed)
+TESTED = "test_return"
+TESTED_SPEED = "test_speed"
 SWEEP = np.linspace(-1.0, 1.0, 21)  # the steering values along which roughness looks at the critic
 PROBED_STATES = 256  # memory states roughness averages over
 
@@ -136,7 +144,8 @@ def diagnose(agent, env, seeds, warmup_steps: int) -> dict[str, float]:
 @dataclass(frozen=True)
 class Variant:
     """One variant's runs, one per seed: ``curves[metric][k]`` is seed k's ``(steps, values)`` of a metric of
-    :data:`LOGGED`, ``measured[name][k]`` its :func:`diagnose` figure (and its test's, :data:`TESTED`),
+    :data:`LOGGED`, ``measured[name][k]`` its :func:`diagnose` figure (and its test's, :data:`TESTED` and
+    :data:`TESTED_SPEED`),
     ``seconds[k]`` what its training and evaluations took."""
 
     seeds: tuple[int, ...]
@@ -146,7 +155,7 @@ class Variant:
 
 
 def load_ablations(name: str, block_name: str = "ablations") -> dict[tuple[str, str], Variant]:
-    """The shipped runs of entry ``name``'s block (``"ablations"`` or ``"pilots"``): ``(study, variant) ->``
+    """The shipped runs of entry ``name``'s block (one of :data:`BLOCKS`): ``(study, variant) ->``
     its :class:`Variant`."""
     block = pretrained.entry_of(name)[block_name]
     with np.load(pretrained.shipped_file(block["file"], block["command"])) as data:

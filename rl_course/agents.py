@@ -19,6 +19,7 @@ so a resumed run continues exactly as the uninterrupted one would have.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import random
 import sys
@@ -78,7 +79,7 @@ class Agent(ABC):
     HYPERPARAMETERS: tuple[str, ...] = ("seed",)
     COUNTERS: tuple[str, ...] = ("total_time_step", "episode", "train_seconds", "eval_seconds")
     loss_log_every = 100  # agent steps between two logged rows of losses, each the mean of the learning steps between
-    lr_at: Callable[[int], float] | None = None
+    lr_at: Callable[[int], float] | dict[str, Callable[[int], float]] | None = None
 
     def __init__(self, seed: int, device: str | torch.device | None = None, metrics: MetricsLog | None = None):
         """
@@ -124,12 +125,14 @@ class Agent(ABC):
         return {}
 
     def follow_lr_schedule(self) -> None:
-        """Set each optimiser's learning rate to ``lr_at(total_time_step)``, where the agent has a schedule."""
+        """Set each optimiser's learning rate to ``lr_at(total_time_step)``, where the agent has a schedule
+        (one for every optimiser, or a dict of one per optimiser's name: TD3's actor and critics differ)."""
         if self.lr_at is None:
             return
-        for optimizer in self.optimizers.values():
+        for name, optimizer in self.optimizers.items():
+            schedule = self.lr_at[name] if isinstance(self.lr_at, dict) else self.lr_at
             for group in optimizer.param_groups:
-                group["lr"] = self.lr_at(self.total_time_step)
+                group["lr"] = schedule(self.total_time_step)
 
     # ------------------------------------------------------------- the loop
     def train(self, total_steps: int, *, eval_every: int = 0, eval_seeds: Sequence[int] = (),
@@ -693,7 +696,7 @@ class TD3BaseAgent(DeterministicActorAgent):
     """
 
     HYPERPARAMETERS = ("seed", "gamma", "n_step", "tau", "batch_size", "policy_delay", "target_noise", "noise_clip",
-                       "saturation_penalty", "twin_q", "target_smoothing")
+                       "saturation_penalty", "twin_q", "target_smoothing", "critic_weight_decay")
 
     def __init__(self, env: gym.Env, replay_buffer: ReplayMemory, actor: nn.Module, critic1: nn.Module,
                  critic2: nn.Module, noise: GaussianNoise, seed: int, *, gamma: float = 0.99, n_step: int = 1,
@@ -701,6 +704,7 @@ class TD3BaseAgent(DeterministicActorAgent):
                  lr_critic: float = 3e-4, batch_size: int = 256, policy_delay: int = 2, target_noise: float = 0.2,
                  noise_clip: float = 0.5, saturation_penalty: float = 0.0, twin_q: bool = True,
                  target_smoothing: bool = True, noise_schedule: Callable[[int], float] | None = None,
+                 lr_at: dict[str, Callable[[int], float]] | None = None, critic_weight_decay: float = 0.0,
                  device: str | torch.device | None = None, metrics: MetricsLog | None = None):
         """
         Args:
@@ -713,6 +717,8 @@ class TD3BaseAgent(DeterministicActorAgent):
             target_noise, noise_clip: the target policy smoothing's Gaussian sigma and its clip.
             saturation_penalty: the weight of ``networks.tanh_saturation`` in the actor's loss (0: plain TD3).
             twin_q, target_smoothing: False turns that trick off, for the ablations.
+            lr_at: optimiser name -> (step -> its learning rate), a decay of each; None keeps them constant.
+            critic_weight_decay: AdamW's decoupled weight decay on the critics' weights (0: Adam's plain step).
         """
         if saturation_penalty < 0:
             raise ValueError("saturation_penalty is a weight on the actor's loss, at least 0; got "
@@ -721,7 +727,7 @@ class TD3BaseAgent(DeterministicActorAgent):
         self.noise, self.gamma, self.n_step, self.tau, self.batch_size = noise, gamma, n_step, tau, batch_size
         self.policy_delay, self.target_noise, self.noise_clip = policy_delay, target_noise, noise_clip
         self.saturation_penalty, self.noise_schedule = saturation_penalty, noise_schedule
-        self.twin_q, self.target_smoothing = twin_q, target_smoothing
+        self.twin_q, self.target_smoothing, self.critic_weight_decay = twin_q, target_smoothing, critic_weight_decay
         self.actor_net = actor.to(self.device)
         self.critic_net1, self.critic_net2 = critic1.to(self.device), critic2.to(self.device)
         # copied together: a pixel actor on critic 1's encoder gets target critic 1's as its target's encoder
@@ -730,8 +736,12 @@ class TD3BaseAgent(DeterministicActorAgent):
         # fused Adam: one kernel per step for all tensors; three optimisers step in every TD3 update
         self.actor_opt = torch.optim.Adam(parameters_not_in(self.actor_net, self.critic_net1, self.critic_net2),
                                           lr=lr_actor, fused=True)
-        self.critic_opt1 = torch.optim.Adam(self.critic_net1.parameters(), lr=lr_critic, fused=True)
-        self.critic_opt2 = torch.optim.Adam(self.critic_net2.parameters(), lr=lr_critic, fused=True)
+        # decoupled decay pulls the critics' weights toward 0 a little every step, against their growth late in a run
+        critic_step = (functools.partial(torch.optim.AdamW, weight_decay=critic_weight_decay) if critic_weight_decay
+                       else torch.optim.Adam)
+        self.critic_opt1 = critic_step(self.critic_net1.parameters(), lr=lr_critic, fused=True)
+        self.critic_opt2 = critic_step(self.critic_net2.parameters(), lr=lr_critic, fused=True)
+        self.lr_at = lr_at
         self.networks = {"actor_net": self.actor_net, "critic_net1": self.critic_net1, "critic_net2": self.critic_net2,
                          "target_actor_net": self.target_actor_net, "target_critic_net1": self.target_critic_net1,
                          "target_critic_net2": self.target_critic_net2}

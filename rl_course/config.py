@@ -111,6 +111,9 @@ class TD3Config(ActorCriticConfig):
     noise_decay_until: float = 1.0
     n_step: int = 1  # rewards summed per sampled transition (frame stacks only)
     shift: int = 0  # random shift of the sampled frames, up to so many pixels each way (frame stacks only)
+    lr_end_fraction: float | None = None  # the learning rates fall linearly over the run to this share of their start
+    critic_layer_norm: bool = False  # LayerNorm after each hidden layer of the critics' heads
+    critic_weight_decay: float = 0.0  # AdamW's decoupled weight decay on the critics (0: plain Adam)
 
     def __post_init__(self) -> None:
         if (self.noise_sigma_end is None) != (self.noise_decay_from is None):
@@ -118,5 +121,10 @@ class TD3Config(ActorCriticConfig):
         if self.noise_decay_from is not None and not 0 <= self.noise_decay_from < self.noise_decay_until <= 1:
             raise ValueError("the noise decays between two fractions of the run, 0 <= noise_decay_from < "
                              f"noise_decay_until <= 1; got {self.noise_decay_from} and {self.noise_decay_until}")
+        if self.lr_end_fraction is not None and not 0 <= self.lr_end_fraction <= 1:
+            raise ValueError(f"lr_end_fraction is the share of the learning rates left at the run's end, between 0 "
+                             f"and 1; got {self.lr_end_fraction}")
+        if self.critic_weight_decay < 0:
+            raise ValueError(f"critic_weight_decay is at least 0; got {self.critic_weight_decay}")
         if self.n_step < 1 or self.shift < 0:
             raise ValueError(f"n_step is at least 1 and shift at least 0 pixels; got {self.n_step} and {self.shift}")

@@ -18,8 +18,9 @@ from torch import nn
 from torch.optim.optimizer import register_optimizer_step_post_hook
 
 
-def mlp(sizes: Sequence[int], activation=nn.ReLU, output_activation=None) -> nn.Sequential:
-    """Linear layers ``sizes[0] -> sizes[1] -> ... -> sizes[-1]`` with ``activation`` between them."""
+def mlp(sizes: Sequence[int], activation=nn.ReLU, output_activation=None, layer_norm: bool = False) -> nn.Sequential:
+    """Linear layers ``sizes[0] -> sizes[1] -> ... -> sizes[-1]`` with ``activation`` between them
+    (``layer_norm``: a LayerNorm before each of those activations)."""
     if len(sizes) < 2:
         raise ValueError(f"an MLP needs at least input and output sizes, got {list(sizes)}")
     layers: list[nn.Module] = []
@@ -27,6 +28,8 @@ def mlp(sizes: Sequence[int], activation=nn.ReLU, output_activation=None) -> nn.
         layers.append(nn.Linear(n_in, n_out))
         last = i == len(sizes) - 2
         if not last:
+            if layer_norm:
+                layers.append(nn.LayerNorm(n_out))
             layers.append(activation())
         elif output_activation is not None:
             layers.append(output_activation())

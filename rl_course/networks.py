@@ -67,10 +67,10 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     """Action value Q(s, a): ``(batch, obs_dim)``, ``(batch, action_dim)`` -> ``(batch,)``."""
 
-    def __init__(self, obs_dim: int, action_dim: int, hidden=(400, 300)):
+    def __init__(self, obs_dim: int, action_dim: int, hidden=(400, 300), layer_norm: bool = False):
         super().__init__()
         self.input_shape, self.action_dim = (obs_dim,), action_dim
-        self.body = mlp([obs_dim + action_dim, *hidden, 1])
+        self.body = mlp([obs_dim + action_dim, *hidden, 1], layer_norm=layer_norm)
         from rl_course.lessons.ddpg import critic_value  # notebook 04's lesson, loaded where a critic is built
         self.critic_value = critic_value
 
@@ -179,8 +179,9 @@ class PixelActor(PixelInput, Actor):
 class PixelCritic(PixelInput, Critic):
     """``Critic`` on frames: ``(batch, k, 64, 64)`` uint8 and ``(batch, action_dim)`` -> ``(batch,)``."""
 
-    def __init__(self, action_dim: int, stack_size: int = 4, hidden=(256,), frame_size: int = PIXEL_FRAME):
-        super().__init__(PIXEL_FEATURES, action_dim, hidden)
+    def __init__(self, action_dim: int, stack_size: int = 4, hidden=(256,), frame_size: int = PIXEL_FRAME,
+                 layer_norm: bool = False):
+        super().__init__(PIXEL_FEATURES, action_dim, hidden, layer_norm)
         self.input_shape = (stack_size, frame_size, frame_size)
         self.encoder = pixel_encoder(stack_size, frame_size)
 

@@ -43,6 +43,18 @@ def exploration_schedule(hyperparameters: dict | TD3Config, total_steps: int):
                                          h.noise_sigma, h.noise_sigma_end)
 
 
+def learning_rate_schedules(hyperparameters: dict | TD3Config, total_steps: int):
+    """``{optimiser name: step -> learning rate}`` falling linearly from each rate at the warm-up's end to
+    ``lr_end_fraction`` of it at ``total_steps``, or None (constant rates): late in a long run the steps
+    shrink, so that what the networks learnt early is not worn away by the last data's noise."""
+    h = TD3Config.from_hyperparameters(hyperparameters)
+    if h.lr_end_fraction is None:
+        return None
+    def falling(lr):
+        return lambda step: schedules.linear(step, h.warmup_steps, total_steps, lr, lr * h.lr_end_fraction)
+    return {"actor_opt": falling(h.lr_actor), "critic_opt1": falling(h.lr_critic), "critic_opt2": falling(h.lr_critic)}
+
+
 def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, seed: int, device=None,
                     metrics=None, switches: dict | None = None) -> TD3Agent:
     """A ``TD3Agent`` for a run of ``total_steps``, configured by a registry entry's hyperparameters.
@@ -50,8 +62,9 @@ def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, se
     Vector observations get MLP networks of ``hidden`` sizes; frame stacks
     ``(k, 64, 64)`` get the pixel networks (the actor on critic 1's encoder) and the frame replay buffer,
     which samples ``n_step`` transitions and shifts the sampled frames at random by up to ``shift`` pixels.
-    The names are :class:`rl_course.config.TD3Config`'s; a decayed exploration noise follows its
-    schedule over ``total_steps``. ``switches`` turn tricks off (``{"twin_q": False}``), as the ablations do.
+    The names are :class:`rl_course.config.TD3Config`'s; a decayed exploration noise and decayed learning
+    rates follow their schedules over ``total_steps``. ``switches`` turn tricks off (``{"twin_q": False}``),
+    as the ablations do.
     """
     h = TD3Config.from_hyperparameters(hyperparameters)
     observation_shape, action_space = env.observation_space.shape, env.action_space
@@ -59,15 +72,16 @@ def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, se
     torch.manual_seed(seed)
     if len(observation_shape) == 3:
         stack_size = observation_shape[0]
-        critics = [PixelCritic(action_dim, stack_size, h.hidden) for _ in range(2)]
+        critics = [PixelCritic(action_dim, stack_size, h.hidden, layer_norm=h.critic_layer_norm) for _ in range(2)]
         actor = PixelActor(action_space.low, action_space.high, stack_size, h.hidden, critics[0].encoder)
         buffer = FrameReplayBuffer(h.buffer_size, observation_shape[1:], stack_size, action_space.shape,
                                    action_dtype=np.float32, device=device, n_step=h.n_step, gamma=h.gamma,
                                    shift=h.shift)
     else:
-        if h.n_step != 1 or h.shift:
-            raise ValueError(f"n_step={h.n_step}, shift={h.shift}: n-step samples and random shifts are the frame "
-                             "buffer's; drop them for a task with vector observations")
+        if h.n_step != 1 or h.shift or h.critic_layer_norm:
+            raise ValueError(f"n_step={h.n_step}, shift={h.shift}, critic_layer_norm={h.critic_layer_norm}: n-step "
+                             "samples and random shifts are the frame buffer's, normalised critics the pixel "
+                             "networks'; drop them for a task with vector observations")
         from rl_course.lessons.td3_bipedal import vector_networks  # notebook 06's lesson, for vector observations
         actor, *critics = vector_networks(observation_shape[0], action_space.low, action_space.high, h.hidden)
         buffer = ReplayBuffer(h.buffer_size, observation_shape, action_space.shape, action_dtype=np.float32,
@@ -77,4 +91,5 @@ def build_td3_agent(env, hyperparameters: dict | TD3Config, total_steps: int, se
                     lr_actor=h.lr_actor, lr_critic=h.lr_critic, batch_size=h.batch_size,
                     policy_delay=h.policy_delay, target_noise=h.target_noise, noise_clip=h.noise_clip,
                     saturation_penalty=h.saturation_penalty, noise_schedule=exploration_schedule(h, total_steps),
+                    lr_at=learning_rate_schedules(h, total_steps), critic_weight_decay=h.critic_weight_decay,
                     device=device, metrics=metrics, **(switches or {}))

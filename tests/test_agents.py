@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from rl_course import ddpg, dqn, pretrained, schedules, td3
 from rl_course.agents import DQNBaseAgent, TD3BaseAgent
 from rl_course.buffers import ReplayBuffer
+from rl_course.files import CheckpointMismatchError
 from rl_course.lessons.dqn_cartpole import hard_update, soft_update
 from rl_course.network_blocks import mlp
 from rl_course.networks import Actor, Critic
@@ -375,6 +376,39 @@ def test_td3_noise_decays_over_the_last_part_of_the_run_episode_by_episode():
     assert sigmas[5:] == [(1000, pytest.approx(0.02))]
     with pytest.raises(ValueError, match="needs both noise_sigma_end and noise_decay_from"):
         td3.build_td3_agent(gym.make("Pendulum-v1"), small_td3_hyperparameters(noise_sigma_end=0.02), 1000, seed=0)
+
+
+def test_td3_learning_rates_fall_from_the_warm_up_s_end_to_their_share_each_from_its_own_start():
+    h = small_td3_hyperparameters(lr_actor=1e-3, lr_critic=4e-3, warmup_steps=100, lr_end_fraction=0.25)
+    agent = td3.build_td3_agent(gym.make("Pendulum-v1"), h, 500, seed=0)
+    rates = lambda: [agent.optimizers[name].param_groups[0]["lr"] for name in ("actor_opt", "critic_opt1",
+                                                                               "critic_opt2")]
+    agent.train(300, warmup_steps=100, progress=False)  # halfway from step 100 to 500
+    assert rates() == pytest.approx([1e-3 * 0.625, 4e-3 * 0.625, 4e-3 * 0.625], rel=1e-2)
+    agent.train(500, warmup_steps=100, progress=False)
+    assert rates() == pytest.approx([0.25e-3, 1e-3, 1e-3], rel=1e-2)
+    constant = td3.build_td3_agent(gym.make("Pendulum-v1"), small_td3_hyperparameters(), 500, seed=0)
+    assert constant.lr_at is None
+    with pytest.raises(ValueError, match=r"lr_end_fraction is the share .* between 0 and 1; got 1\.5"):
+        td3.build_td3_agent(gym.make("Pendulum-v1"), small_td3_hyperparameters(lr_end_fraction=1.5), 500, seed=0)
+
+
+def test_td3_critics_can_be_layer_normalised_and_decayed_and_a_checkpoint_keeps_the_decay(tmp_path):
+    entry = pretrained.entry_of("carracing-td3")
+    h = {**entry["hyperparameters"], "buffer_size": 500, "hidden": [8], "critic_layer_norm": True,
+         "critic_weight_decay": 0.01}
+    agent = td3.build_td3_agent(pretrained.make_env(entry), h, 1000, seed=0)
+    for critic in (agent.critic_net1, agent.critic_net2, agent.target_critic_net1):
+        assert [type(layer).__name__ for layer in critic.body] == ["Linear", "LayerNorm", "ReLU", "Linear"]
+    assert isinstance(agent.critic_opt1, torch.optim.AdamW) and agent.critic_opt1.defaults["weight_decay"] == 0.01
+    assert type(agent.actor_opt) is torch.optim.Adam
+    agent.save_checkpoint(tmp_path / "run.pt")
+    plain = td3.build_td3_agent(pretrained.make_env(entry), {**h, "critic_weight_decay": 0.0}, 1000, seed=0)
+    assert type(plain.critic_opt1) is torch.optim.Adam
+    with pytest.raises(CheckpointMismatchError, match="critic_weight_decay"):
+        plain.load_checkpoint(tmp_path / "run.pt")
+    with pytest.raises(ValueError, match="normalised critics the pixel networks'"):
+        td3.build_td3_agent(gym.make("Pendulum-v1"), small_td3_hyperparameters(critic_layer_norm=True), 500, seed=0)
 
 
 def test_a_hard_sync_that_is_no_multiple_of_the_learning_step_is_refused():

@@ -1,6 +1,8 @@
-"""Training an entry's ablations (TD3) or pilots (TD3, PPO) at their budget, a few seeds each, resumable, side by side.
+"""Training an entry's ablations (TD3), pilots (TD3, PPO) or decline pilots (TD3) at their budget, a few seeds
+each, resumable, side by side.
 
-    python -m rl_course.pretrained ablate carracing-td3 [--block pilots] [--jobs 2] [--checkpoint-dir runs/pretrained]
+    python -m rl_course.pretrained ablate carracing-td3 [--block pilots|decline] [--jobs 2]
+        [--checkpoint-dir runs/pretrained]
 
 Each run (a variant and a seed) checkpoints into ``checkpoint_dir``: the same command resumes the
 unfinished runs and reads the finished ones back. ``jobs`` runs train side by side, each in its own
@@ -47,9 +49,15 @@ def train_run(entry: dict, block_name: str, switches: dict, seed: int,
     measured = ablations.diagnose(agent, agent.env, eval_seeds, h["warmup_steps"])
     seconds = agent.train_seconds + agent.eval_seconds
     if "test_episodes" in budget:  # on tracks apart from the evaluations', on the task's own reward
-        test_seeds = range(budget["test_seed"], budget["test_seed"] + budget["test_episodes"])
+        test_seeds, test_env = range(budget["test_seed"], budget["test_seed"] + budget["test_episodes"]), \
+            pretrained.make_env(entry)
         started = time.perf_counter()
-        measured[ablations.TESTED] = agent.evaluate(test_seeds, pretrained.make_env(entry)).mean
+        if entry.get("env_maker") == "carracing":  # a car's drives say besides how fast it went
+            from rl_course.evaluation import drive_statistics
+            drives = drive_statistics(agent.greedy_policy(), test_env, test_seeds)
+            measured[ablations.TESTED], measured[ablations.TESTED_SPEED] = map(float, drives[:, :2].mean(axis=0))
+        else:
+            measured[ablations.TESTED] = agent.evaluate(test_seeds, test_env).mean
         seconds += time.perf_counter() - started
     return {metric: metrics.series(metric) for metric in ablations.LOGGED}, measured, seconds
 
@@ -85,7 +93,7 @@ def train_ppo_run(entry: dict, block_name: str, switches: dict, seed: int,
 
 
 def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1, block_name: str = "ablations") -> dict:
-    """Train entry ``name``'s ablations (or its pilots, ``block_name="pilots"``), write their curves and
+    """Train entry ``name``'s ablations (or another of :data:`ablations.BLOCKS`), write their curves and
     measurements file, and the block's wall time and hardware. A TD3 entry has both blocks; a PPO entry
     has pilots, whose switches are its settings and ``max_episode_steps`` (its training's tracks)."""
     entry = pretrained.entry_of(name)
@@ -107,10 +115,7 @@ def ablate(name: str, checkpoint_dir: str | Path, jobs: int = 1, block_name: str
     if not ppo and len({tuple(series["eval_return"][0]) for series, *_ in finished.values()}) > 1:
         raise pretrained.EntryError(f"{name}: the runs in {checkpoint_dir} evaluated at different steps; "
                          "were some checkpointed under another budget? Move them away and rerun")
-    if ppo:
-        measured = tuple(next(iter(finished.values()))[1])
-    else:
-        measured = (*ablations.DIAGNOSTICS, ablations.TESTED) if "test_episodes" in block else ablations.DIAGNOSTICS
+    measured = tuple(next(iter(finished.values()))[1])  # every run of a block measures the same figures
     arrays = {"runs": np.array(list(runs)), "seeds": np.array(seeds), "diagnostic_names": np.array(measured),
               "seconds": np.array([[finished[run, seed][2] for seed in seeds] for run in runs]),
               "diagnostics": np.array([[[finished[run, seed][1][d] for d in measured] for seed in seeds]

@@ -9,6 +9,7 @@ import json
 import torch
 
 from rl_course import pretrained
+from rl_course.ablations import BLOCKS
 from rl_course.arguments import non_negative_int, positive_int
 from rl_course.files import CheckpointMismatchError, DamagedFileError
 
@@ -30,11 +31,13 @@ def main(argv: list[str] | None = None) -> None:
     train.add_argument("name")
     train.add_argument("--checkpoint-dir", default="runs/pretrained",
                        help="where long runs checkpoint, and resume from (default %(default)s)")
-    ablate = commands.add_parser("ablate", help="train a TD3 entry's ablations, or its pilots, at their budget")
+    ablate = commands.add_parser("ablate", help="train a TD3 entry's ablations, pilots or decline pilots at their "
+                                 "budget")
     ablate.add_argument("name")
-    ablate.add_argument("--block", choices=("ablations", "pilots"), default="ablations",
-                        help="the entry's block of runs: the ablations of its tricks, or the pilots of candidate "
-                             "recipes (default %(default)s)")
+    ablate.add_argument("--block", choices=BLOCKS, default="ablations",
+                        help="the entry's block of runs: the ablations of its tricks, the pilots of candidate "
+                             "recipes, or the longer pilots of a late decline's candidate causes (default "
+                             "%(default)s)")
     ablate.add_argument("--jobs", type=positive_int, default=1, help="runs trained at once, each in its own process")
     ablate.add_argument("--checkpoint-dir", default="runs/pretrained",
                         help="where the runs checkpoint, and resume from (default %(default)s)")
