@@ -107,18 +107,31 @@ def play_episode(env: gym.Env, policy: CategoricalPolicy, seed: int) -> Episode:
     return Episode(torch.stack(observations), torch.tensor(actions), np.array(rewards))
 
 
-def reinforce_losses(policy: CategoricalPolicy, value: ValueNetwork | None, episode: Episode,
-                     gamma: float) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """The policy-gradient loss of one episode (``policy_gradient_loss``) and the baseline's regression loss.
+def reinforce_losses(policy: CategoricalPolicy, value: ValueNetwork | None, episode: Episode, gamma: float,
+                     horizon: int) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """The policy-gradient loss of one episode and the baseline's regression loss.
 
-    Without a value network the baseline is 0: plain REINFORCE.
+    ``policy_gradient_loss`` is a mean over the episode's T steps: times T / ``horizon`` (the task's
+    longest episode) it is the episode's sum over one constant, so that its gradient is the policy
+    gradient's estimate up to that constant, however long the actions made the episode (a mean over a
+    T they decide would not be). Without a value network the baseline is 0: plain REINFORCE.
     """
     returns = torch.as_tensor(returns_to_go(episode.rewards, gamma), dtype=torch.float32)
     log_probs = policy(episode.observations).log_prob(episode.actions)
+    per_horizon = len(returns) / horizon
     if value is None:
-        return policy_gradient_loss(log_probs, returns, torch.zeros_like(returns)), None
+        return per_horizon * policy_gradient_loss(log_probs, returns, torch.zeros_like(returns)), None
     baselines = value(episode.observations)
-    return policy_gradient_loss(log_probs, returns, baselines), F.mse_loss(baselines, returns)
+    return per_horizon * policy_gradient_loss(log_probs, returns, baselines), F.mse_loss(baselines, returns)
+
+
+def horizon_of(env: gym.Env) -> int:
+    """The task's longest episode, its time limit: what REINFORCE's loss divides an episode's sum by."""
+    limit = env.spec.max_episode_steps if env.spec is not None else None
+    if not limit:
+        raise ValueError("REINFORCE divides each episode's loss by the task's longest episode: give an environment "
+                         "with a time limit (gym.make sets the task's own)")
+    return limit
 
 
 @dataclass
@@ -146,7 +159,7 @@ def reinforce(env: gym.Env, episodes: int, seed: int, baseline: bool = True, gam
         run = ReinforceRun(policy, value)
         for i in range(episodes):
             episode = play_episode(env, policy, seed + i)
-            policy_loss, value_loss = reinforce_losses(policy, value, episode, gamma)
+            policy_loss, value_loss = reinforce_losses(policy, value, episode, gamma, horizon_of(env))
             policy_opt.zero_grad()
             policy_loss.backward()
             policy_opt.step()
@@ -159,13 +172,13 @@ def reinforce(env: gym.Env, episodes: int, seed: int, baseline: bool = True, gam
 
 
 def gradient_variance(policy: CategoricalPolicy, value: ValueNetwork | None, episodes: list[Episode],
-                      gamma: float) -> float:
+                      gamma: float, horizon: int) -> float:
     """How noisy one episode's policy-gradient estimate is: the total variance over the episodes of the
-    gradient of ``policy_gradient_loss`` with respect to the policy's parameters (the sum over the
-    parameters of each one's variance), with the baseline ``value`` or none."""
+    gradient of REINFORCE's loss (:func:`reinforce_losses`, over ``horizon``) with respect to the policy's
+    parameters (the sum over the parameters of each one's variance), with the baseline ``value`` or none."""
     gradients = []
     for episode in episodes:
-        loss, _ = reinforce_losses(policy, value, episode, gamma)
+        loss, _ = reinforce_losses(policy, value, episode, gamma, horizon)
         grads = torch.autograd.grad(loss, list(policy.parameters()))
         gradients.append(torch.cat([g.flatten() for g in grads]))
     return float(torch.stack(gradients).var(dim=0).sum())

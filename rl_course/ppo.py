@@ -7,8 +7,9 @@ CarRacing episodes from pixels, both through the agents' one training machinery 
                         checkpoint_path=Path("runs/ppo.pt"), checkpoint_every=1, snapshot_dir=Path("runs/snapshots"))
 
 Each update runs the notebook's own definitions (``rl_course.lessons.policy_gradients``:
-``generalized_advantages``, ``clipped_surrogate_loss``) in :func:`ppo_update`. Shapes: a rollout ``(T, n_envs)``
-of observations ``(T, n_envs, *obs_shape)`` and draws ``(T, n_envs)`` (discrete) or ``(T, n_envs, action_dim)``.
+``generalized_advantages``, and ``ppo_loss`` on its ``clipped_surrogate_loss``) in :func:`ppo_update`.
+Shapes: a rollout ``(T, n_envs)`` of observations ``(T, n_envs, *obs_shape)`` and draws ``(T, n_envs)``
+(discrete) or ``(T, n_envs, action_dim)``.
 """
 
 from __future__ import annotations
@@ -21,12 +22,11 @@ from functools import partial
 import gymnasium as gym
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from rl_course import schedules
 from rl_course.agents import Agent, TrainingRun
-from rl_course.lessons.policy_gradients import clipped_surrogate_loss, generalized_advantages
+from rl_course.lessons.policy_gradients import generalized_advantages, ppo_loss
 from rl_course.metrics import MetricsLog
 from rl_course.networks import ppo_networks
 from rl_course.seeding import drawing_from
@@ -55,21 +55,14 @@ class Rollout:
 ROLLOUT_FIELDS = tuple(field.name for field in fields(Rollout))
 
 
-def normalised(advantages: torch.Tensor) -> torch.Tensor:
-    """A minibatch's advantages ``(batch,)`` to mean 0 and standard deviation 1: each update's step has one
-    scale whatever the rewards' size. A minibatch of one sample has no spread to divide by: it is kept as it is."""
-    if len(advantages) < 2:
-        return advantages
-    return (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-
-
 def ppo_update(actor_critic: nn.Module, optimizer: torch.optim.Optimizer, rollout: Rollout, advantages: torch.Tensor,
                rng: np.random.Generator, *, epochs: int, minibatches: int, clip: float, value_coef: float,
                entropy_coef: float, max_grad_norm: float) -> dict[str, float]:
     """PPO's learning from one rollout: ``epochs`` passes over its steps in ``minibatches`` shuffled minibatches,
-    each one gradient step on clipped surrogate + ``value_coef`` * value error - ``entropy_coef`` * entropy, with
-    the minibatch's advantages normalised and the gradient's norm clipped to ``max_grad_norm``. The value learns
-    the returns advantages + V(s). ``advantages``: ``(T, n_envs)``, like the rollout's fields.
+    each one gradient step on the lesson's ``ppo_loss`` (clipped surrogate on the minibatch's normalised
+    advantages + ``value_coef`` * the value's error on the returns advantages + V(s) - ``entropy_coef`` *
+    entropy), the gradient's norm clipped to ``max_grad_norm``. ``advantages``: ``(T, n_envs)``, like the
+    rollout's fields.
 
     Returns the means over every minibatch step of the losses, the entropy, the clip fraction (the share of
     samples whose ratio lay outside [1 - clip, 1 + clip]) and the approximate KL of the old policy from the
@@ -77,7 +70,7 @@ def ppo_update(actor_critic: nn.Module, optimizer: torch.optim.Optimizer, rollou
     """
     flat = lambda tensor: tensor.reshape(-1, *tensor.shape[2:])
     observations, draws, old_log_probs = flat(rollout.observations), flat(rollout.draws), flat(rollout.log_probs)
-    returns, advantages = flat(advantages + rollout.values), flat(advantages)
+    old_values, advantages = flat(rollout.values), flat(advantages)
     logged = {"policy_loss": [], "value_loss": [], "entropy": [], "clip_fraction": [], "approx_kl": []}
     for _ in range(epochs):
         for rows in np.array_split(rng.permutation(len(draws)), minibatches):
@@ -85,11 +78,10 @@ def ppo_update(actor_critic: nn.Module, optimizer: torch.optim.Optimizer, rollou
                 continue
             rows = torch.as_tensor(rows, device=draws.device)
             distribution, values = actor_critic.policy_and_value(observations[rows])
-            log_probs = distribution.draw_log_prob(draws[rows])
-            policy_loss = clipped_surrogate_loss(log_probs, old_log_probs[rows], normalised(advantages[rows]), clip)
-            value_loss = F.mse_loss(values, returns[rows])
-            entropy = distribution.entropy().mean()
-            whole_loss = policy_loss + value_coef * value_loss - entropy_coef * entropy
+            log_probs, entropies = distribution.draw_log_prob(draws[rows]), distribution.entropy()
+            whole_loss, policy_loss, value_loss = ppo_loss(log_probs, old_log_probs[rows], advantages[rows], values,
+                                                           old_values[rows], entropies, clip, value_coef,
+                                                           entropy_coef)
             optimizer.zero_grad()
             whole_loss.backward()
             nn.utils.clip_grad_norm_(actor_critic.parameters(), max_grad_norm)
@@ -100,7 +92,7 @@ def ppo_update(actor_critic: nn.Module, optimizer: torch.optim.Optimizer, rollou
                 logged["approx_kl"].append(float(((log_ratio.exp() - 1) - log_ratio).mean()))
             logged["policy_loss"].append(policy_loss.item())
             logged["value_loss"].append(value_loss.item())
-            logged["entropy"].append(entropy.item())
+            logged["entropy"].append(entropies.mean().item())
     return {name: float(np.mean(values)) for name, values in logged.items()}
 
 

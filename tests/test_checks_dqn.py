@@ -22,6 +22,15 @@ def test_epsilon_greedy_action_accepts_the_solution(capsys):
     assert capsys.readouterr().out.startswith("✔ epsilon_greedy_action")
 
 
+def test_epsilon_greedy_action_is_handed_a_tensor_as_the_agent_hands_it():
+    def from_numpy(q_net, observation, epsilon, rng):  # passes on arrays, crashes in the agent's training loop
+        if rng.random() < epsilon:
+            return int(rng.integers(q_net.n_actions))
+        with torch.no_grad():
+            return int(q_net(torch.from_numpy(observation).unsqueeze(0)).argmax())
+    caught(check.epsilon_greedy_action, from_numpy, "tensor(shape=(4,), dtype=torch.float32)", "TypeError")
+
+
 def with_grad(q_net, observation, epsilon, rng):
     if rng.random() < epsilon:
         return int(rng.integers(q_net.n_actions))

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.usefixtures("edition")  # each test runs with the answe
     (check.elite_update, pg.elite_update), (check.returns_to_go, pg.returns_to_go),
     (check.policy_gradient_loss, pg.policy_gradient_loss),
     (check.generalized_advantages, pg.generalized_advantages),
-    (check.clipped_surrogate_loss, pg.clipped_surrogate_loss),
+    (check.clipped_surrogate_loss, pg.clipped_surrogate_loss), (check.ppo_loss, pg.ppo_loss),
 ])
 @pytest.mark.parametrize("seed", [0, 1])  # the visible check's inputs and the hidden test's
 def test_each_check_accepts_the_solution(check_function, solution, seed, capsys):
@@ -91,8 +91,10 @@ def test_policy_gradient_loss_names_the_mistake(mistake, phrase):
 
 
 def advantages_with(rewards, values, next_values, terminated, truncated, gamma, lam, bootstrap_mask=True,
-                    ends="done", decay=None, in_place=False):
+                    ends="done", decay=None, in_place=False, truncation_terminates=False):
     mask = (1 - terminated) if bootstrap_mask else 1.0
+    if truncation_terminates:
+        mask = 1 - torch.maximum(terminated, truncated)
     deltas = rewards + gamma * mask * next_values - values
     done = {"done": torch.maximum(terminated, truncated), "terminated": terminated,
             "never": torch.zeros_like(terminated)}[ends]
@@ -123,6 +125,7 @@ def shifted_values(rewards, values, next_values, terminated, truncated, gamma, l
 # the mistakes the generalized_advantages check catches, and the phrase of its message
 @pytest.mark.parametrize("mistake, phrase", [
     (lambda *a: advantages_with(*a, bootstrap_mask=False), "bootstraps from a terminal state"),
+    (lambda *a: advantages_with(*a, truncation_terminates=True), "treats a truncation as a termination"),
     (lambda *a: advantages_with(*a, ends="never"), "sums across an episode's end"),
     (lambda *a: advantages_with(*a, ends="terminated"), "stops the sum only at terminations"),
     (lambda r, v, nv, te, tr, g, lam: advantages_with(r, v, nv, te, tr, g, lam, decay=g), "decays by gamma alone"),
@@ -163,3 +166,50 @@ def surrogate_with(log_probs, old, advantages, clip, combine=torch.min, ratio_of
 ])
 def test_clipped_surrogate_loss_names_the_mistake(mistake, phrase):
     caught(check.clipped_surrogate_loss, mistake, phrase)
+
+
+def ppo_loss_with(log_probs, old_log_probs, advantages, values, old_values, entropies, clip, value_coef,
+                  entropy_coef, normalise="sample", returns_from="raw", entropy_sign=-1, value_error=None,
+                  one_sample_guard=True, in_place=False):
+    returns = (advantages if returns_from == "raw" else advantages - advantages) + old_values
+    if normalise and (len(advantages) > 1 or not one_sample_guard):
+        spread = advantages.std(correction=0 if normalise == "population" else 1)
+        if in_place:
+            advantages -= advantages.mean()
+            advantages /= spread + 1e-8
+        else:
+            advantages = (advantages - advantages.mean()) / (spread + 1e-8)
+    if returns_from == "normalised":
+        returns = advantages + old_values
+    policy_loss = pg.clipped_surrogate_loss(log_probs, old_log_probs, advantages, clip)
+    value_loss = value_error(values, returns) if value_error else (values - returns).pow(2).mean()
+    return policy_loss + value_coef * value_loss + entropy_sign * entropy_coef * entropies.mean(), policy_loss, \
+        value_loss
+
+
+@pytest.mark.parametrize("solution", [
+    pg.ppo_loss,
+    lambda *a: ppo_loss_with(*a, normalise="population"),  # NumPy's std, as some codebases normalise
+    lambda *a: ppo_loss_with(*a, value_error=torch.nn.functional.mse_loss),
+    lambda *a: ppo_loss_with(*a, value_error=lambda v, r: ((r - v) ** 2).mean()),
+])
+def test_ppo_loss_accepts_the_usual_idioms(solution, capsys):
+    check.ppo_loss(solution)
+    assert capsys.readouterr().out.startswith("✔ ")
+
+
+# the mistakes the ppo_loss check catches, and the phrase of its message
+@pytest.mark.parametrize("mistake, phrase", [
+    (lambda *a: ppo_loss_with(*a, normalise=None), "uses the advantages as they came"),
+    (lambda *a: ppo_loss_with(*a, returns_from="normalised"), "returns from the normalised advantages"),
+    (lambda *a: ppo_loss_with(*a, entropy_sign=1), "adds the entropy bonus"),
+    (lambda *a: ppo_loss_with(*a, value_error=lambda v, r: 0.5 * (v - r).pow(2).mean()), "halves the squared error"),
+    (lambda *a: ppo_loss_with(*a, value_error=lambda v, r: (v - a[4]).pow(2).mean()), "regresses V on the old values"),
+    (lambda *a: ppo_loss_with(*a, value_error=lambda v, r: (v - a[2]).pow(2).mean()), "regresses V on the advantages"),
+    (lambda *a: ppo_loss_with(*a, one_sample_guard=False), "a minibatch of one sample"),
+    (lambda *a: ppo_loss_with(*a, in_place=True), "changed its inputs in place"),
+    (lambda *a: ppo_loss_with(*a)[0], "return three scalar tensors"),
+    (lambda *a: tuple(part.detach() for part in ppo_loss_with(*a)), "no gradient reaches the policy"),
+])
+def test_ppo_loss_names_the_mistake(mistake, phrase):
+    caught(check.ppo_loss, mistake, phrase)

@@ -71,6 +71,11 @@ def never_the_last_action(q_values, epsilon, rng):
     return int(rng.choice(np.flatnonzero(q_values == q_values.max())))
 
 
+def tie_break_first(q_values, epsilon, rng):  # right in distribution, its draws in another order
+    tie_break = int(rng.choice(np.flatnonzero(q_values == q_values.max())))
+    return int(rng.integers(len(q_values))) if rng.random() < epsilon else tie_break
+
+
 # the mistakes the epsilon_greedy check catches, and the phrase of its message
 @pytest.mark.parametrize("mistake, phrase", [
     (argmax_ties, "ties are always broken"),
@@ -83,6 +88,7 @@ def never_the_last_action(q_values, epsilon, rng):
     (breaks_ties_in_place, "it changed q_values"),
     (fresh_generator, "from the rng argument"),
     (never_the_last_action, "each other one with 0.05"),
+    (tie_break_first, "another order than its docstring's"),
 ])
 def test_epsilon_greedy_names_the_mistake(mistake, phrase):
     caught(check.epsilon_greedy, mistake, phrase)

@@ -13,7 +13,7 @@ from rl_course.evaluation import DRIVE_FIGURES, drive_statistics, evaluate
 from rl_course.files import CheckpointMismatchError
 from rl_course.instructor import ablations as ablations_tool
 from rl_course.instructor import training
-from rl_course.ppo import ACTOR_CRITIC, PPO, EpisodicPPO, build_ppo_agent, carracing_envs, cartpole_envs, normalised
+from rl_course.ppo import ACTOR_CRITIC, PPO, EpisodicPPO, build_ppo_agent, carracing_envs, cartpole_envs
 
 SHORT = {"max_brake": 0.2, "max_episode_steps": 4 * 6}  # six agent steps an episode
 
@@ -196,7 +196,6 @@ def test_a_resumed_run_with_a_changed_setting_is_refused_and_the_agent_left_as_i
 
 
 def test_normalising_a_minibatch_of_one_sample_or_none_keeps_every_weight_finite():
-    torch.testing.assert_close(normalised(torch.tensor([2.5])), torch.tensor([2.5]))  # no spread: kept as it is
     ppo = PPO(cartpole_envs(1), 0, steps_per_rollout=1, minibatches=3)  # one sample, and two empty minibatches
     ppo.train(3, progress=False)
     assert all(torch.isfinite(parameter).all() for parameter in ppo.actor_critic.parameters())

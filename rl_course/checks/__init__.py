@@ -34,6 +34,7 @@ MODULE_OF = {  # check -> the module of rl_course.checks that defines it
     "nature_cnn": "atari",
     "ou_step": "ddpg",
     "policy_gradient_loss": "policy_gradients",
+    "ppo_loss": "policy_gradients",
     "q_learning_update": "qlearning",
     "returns_to_go": "policy_gradients",
     "sarsa_update": "qlearning",

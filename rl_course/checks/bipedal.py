@@ -15,6 +15,7 @@ from torch import nn
 from rl_course.checks._core import close, equal, passed, run_student, tensors_equal
 from rl_course.checks._key import answer
 from rl_course.checks.td3 import noted_gradients
+from rl_course.devices import default_device
 from rl_course.networks import Actor, Critic
 
 OBS_DIM, LOW, HIGH = 24, -np.ones(4, dtype=np.float32), np.ones(4, dtype=np.float32)  # BipedalWalker
@@ -70,6 +71,7 @@ def deterministic_policy(student, seed: int = 0) -> None:
     name = "deterministic_policy"
     actor, observation = policy_inputs(seed)
     key = answer("bipedal.deterministic_policy", seed=seed)
+    actor = actor.to(default_device())  # where the agents keep it (a GPU where there is one), as notebooks 05, 06 do
     policy = run_student(student, actor)
     with_gradient = noted_gradients(actor)
     if not callable(policy):
@@ -79,7 +81,7 @@ def deterministic_policy(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: the policy must return a NumPy array of shape (4,), one action, got "
                              f"{getattr(action, 'shape', type(action).__name__)}; drop the batch dimension with [0] "
                              "and convert with .numpy()")
-    if not close(action, key["mu"], atol=1e-6):
+    if not close(action, key["mu"], atol=1e-5):
         raise AssertionError(f"{name}: the action is not the actor's mu(s); evaluation runs the policy itself, "
                              "without exploration noise")
     if not equal(action, run_student(policy, observation)):

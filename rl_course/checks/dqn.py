@@ -11,6 +11,7 @@ from torch import nn
 from rl_course.buffers import Batch
 from rl_course.checks._core import close, equal, expect, passed, run_student, tensors_equal
 from rl_course.checks._key import answer
+from rl_course.devices import default_device
 from rl_course.networks import QNetwork
 
 
@@ -87,9 +88,12 @@ def epsilon_greedy_action(student, seed: int = 0) -> None:
     passed(name, "greedy on Q(s, .) without gradient, explores with probability epsilon")
 
 
-def acting_inputs(seed: int, cls=QNetwork) -> tuple[nn.Module, np.ndarray]:
-    """The Q-network and the 20 observations ``(20, 4)`` that an acting check decides on."""
-    return _q_net(seed, cls=cls), np.random.default_rng(seed).normal(size=(20, 4)).astype(np.float32)
+def acting_inputs(seed: int, cls=QNetwork) -> tuple[nn.Module, torch.Tensor]:
+    """The Q-network and the 20 observations ``(20, 4)`` that an acting check decides on, on the device the
+    agents use (a GPU where there is one): the agent hands ``epsilon_greedy_action`` a tensor there."""
+    device = default_device()
+    observations = torch.as_tensor(np.random.default_rng(seed).normal(size=(20, 4)).astype(np.float32))
+    return _q_net(seed, cls=cls).to(device), observations.to(device)
 
 
 # ----------------------------------------------------------------- targets

@@ -1,5 +1,5 @@
 """Checks for notebook 07: the cross-entropy method's elite update, returns-to-go, REINFORCE's loss
-with a baseline, generalised advantage estimation and PPO's clipped surrogate."""
+with a baseline, generalised advantage estimation, PPO's clipped surrogate and its whole loss."""
 
 from __future__ import annotations
 
@@ -155,3 +155,57 @@ def clipped_surrogate_loss(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: gradient flows into the old policy's log-probabilities; they are data: "
                              "old_log_probs.detach()")
     passed(name, "-mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A)), rho = exp(log pi - log pi_old)")
+
+
+def ppo_loss_inputs(seed: int) -> tuple:
+    """A policy and a value network, and a minibatch of 16 for PPO's loss: log pi(a|s) with gradient, old
+    log-probabilities, advantages off centre and wide (so that normalising them matters), V(s) with gradient,
+    the old values, the entropies; then clip 0.2, value_coef 0.5 and entropy_coef 0.1."""
+    policy, log_probs, old_log_probs, _, clip = surrogate_inputs(seed)
+    _, value, states, _ = small_networks(seed)
+    generator = torch.Generator().manual_seed(seed + 3)
+    advantages = 2.0 + 5.0 * torch.randn(16, generator=generator)
+    old_values = 10.0 + torch.randn(16, generator=generator)
+    entropies = 0.5 + torch.rand(16, generator=generator)
+    return (policy, value, log_probs, old_log_probs.detach(), advantages, value(states).squeeze(1), old_values,
+            entropies, clip, 0.5, 0.1)
+
+
+def ppo_loss(student, seed: int = 0) -> None:
+    """Check ``ppo_loss(log_probs, old_log_probs, advantages, values, old_values, entropies, clip, value_coef,
+    entropy_coef) -> (loss, policy_loss, value_loss)``."""
+    name = "ppo_loss"
+    policy, value, *inputs = ppo_loss_inputs(seed)
+    key = answer("policy_gradients.ppo_loss", seed=seed)
+    kept = [tensor.clone() for tensor in inputs[:6]]
+    result = run_student(student, *inputs)
+    if not all(torch.equal(tensor, before) for tensor, before in zip(inputs[:6], kept)):
+        raise AssertionError(f"{name}: it changed its inputs in place (advantages -= ... changes the rollout's "
+                             "own tensor); normalise into a new tensor")
+    if not (isinstance(result, tuple) and len(result) == 3
+            and all(isinstance(part, torch.Tensor) and part.dim() == 0 for part in result)):
+        raise AssertionError(f"{name}: return three scalar tensors, (loss, policy_loss, value_loss)")
+    loss, policy_loss, value_loss = result
+    # the sample standard deviation (torch's default) and the population one (NumPy's) are both common
+    spread = "population" if close(policy_loss.item(), key["population_std"]["policy_loss"], atol=1e-5) else "sample"
+    expected = key[f"{spread}_std"]
+    expect(value_loss.item(), expected["value_loss"], what=f"{name}: the value loss", atol=1e-5,
+           mistakes=key["value_mistakes"])
+    expect(policy_loss.item(), expected["policy_loss"], what=f"{name}: the policy loss", atol=1e-5,
+           mistakes=key["policy_mistakes"])
+    expect(loss.item(), expected["loss"], what=f"{name}: the whole loss", atol=1e-5,
+           mistakes=key[f"{spread}_loss_mistakes"])
+    if not loss.requires_grad:
+        raise AssertionError(f"{name}: no gradient reaches the policy or the value; keep log_probs and values as "
+                             "they come, with gradient")
+    loss.backward()
+    for network, what in ((policy, "the policy (log_probs)"), (value, "the value (values)")):
+        if all(p.grad is None or not p.grad.any() for p in network.parameters()):
+            raise AssertionError(f"{name}: no gradient reaches {what}; keep those inputs as they come, with gradient")
+    one = run_student(student, *(tensor[:1] for tensor in inputs[:6]), *inputs[6:])
+    if not all(torch.isfinite(part).all() for part in one):
+        raise AssertionError(f"{name}: a minibatch of one sample gives a loss that is not finite: one advantage has "
+                             "no spread to divide by (its std is nan); keep it as it is when len(advantages) < 2")
+    expect(one[1].item(), key["one_sample_policy_loss"], what=f"{name}: the policy loss of one sample", atol=1e-5,
+           mistakes={"normalises a single advantage; keep it as it is when len(advantages) < 2": 0.0})
+    passed(name, "clipped surrogate on normalised advantages + c_v (V - (A + V_old))^2 - c_e entropy")

@@ -74,7 +74,21 @@ def epsilon_greedy(student, seed: int = 0) -> None:
     if not equal(first, second):
         raise AssertionError(f"{name}: draw random numbers from the rng argument, not from np.random or "
                              "random, so that a seeded run is repeatable")
+    rows, epsilon, generator = draw_order_inputs(seed)
+    drawn = [run_student(student, row.copy(), epsilon, generator) for row in rows]
+    if drawn != answer("qlearning.epsilon_greedy_draws", seed=seed):
+        raise AssertionError(f"{name}: right in distribution, but it draws from rng in another order than its "
+                             "docstring's: first rng.random() for the epsilon coin, then one rng.integers(n_actions) "
+                             "to explore, or one rng.choice among the best actions to exploit (even when one is "
+                             "best); the training checks replay that order")
     passed(name, "greedy, ties at random, explores with probability epsilon")
+
+
+def draw_order_inputs(seed: int) -> tuple[np.ndarray, float, np.random.Generator]:
+    """Q-rows of 4 actions, a tie in every other one, 0.5 as epsilon and a seeded generator: a sequence of
+    actions that only the docstring's order of draws reproduces."""
+    rows = np.array([[0.0, 2.0, 2.0, 1.0], [3.0, 0.0, 1.0, 2.0]] * 50)
+    return rows, 0.5, np.random.default_rng(seed + 5)
 
 
 

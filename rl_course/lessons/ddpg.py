@@ -40,7 +40,11 @@ def actor_loss(actor: nn.Module, critic: nn.Module, observations: torch.Tensor) 
 
 
 def deterministic_policy(actor):
-    """The policy to evaluate: ``observation -> actor's action`` as a NumPy array, no noise, no gradient."""
+    """The policy to evaluate: ``observation -> actor's action`` as a NumPy array, no noise, no gradient.
+
+    The actor may be on a GPU (the agents' device): the observation, a NumPy array, goes to its parameters'
+    device, and the action comes back to the CPU.
+    """
     device = next(actor.parameters()).device  # the observations come as arrays, the actor may be on a GPU
 
     def policy(observation):

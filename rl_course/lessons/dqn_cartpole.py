@@ -22,7 +22,8 @@ def epsilon_greedy_action(q_net: nn.Module, observation: np.ndarray, epsilon: fl
                           rng: np.random.Generator) -> int:
     """With probability ``epsilon`` a uniformly random action, else argmax_a Q(observation, a).
 
-    ``observation``: one observation ``obs_shape`` (no batch dimension).
+    ``observation``: one observation ``obs_shape`` (no batch dimension), a tensor on the Q-network's device,
+    as the agent hands it over.
     """
     if rng.random() < epsilon:
         return int(rng.integers(q_net.n_actions))

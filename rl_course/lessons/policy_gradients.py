@@ -2,7 +2,7 @@
 statement for statement the notebook's solutions (a test compares them).
 
 From no gradient at all (the cross-entropy method) to REINFORCE with a baseline (Williams 1992) and
-PPO's generalised advantages and clipped surrogate (Schulman et al. 2016, 2017). Shapes: a population
+PPO's generalised advantages, clipped surrogate and whole loss (Schulman et al. 2016, 2017). Shapes: a population
 of policy parameters ``(population, n_parameters)``, its scores ``(population,)``; one episode's
 rewards and returns ``(T,)``; a batch of log-probabilities, returns, baselines and advantages
 ``(batch,)``; a rollout of ``n_envs`` environments ``(T, n_envs)``.
@@ -79,3 +79,23 @@ def clipped_surrogate_loss(log_probs: torch.Tensor, old_log_probs: torch.Tensor,
     """
     ratio = torch.exp(log_probs - old_log_probs.detach())
     return -torch.min(ratio * advantages, ratio.clamp(1 - clip, 1 + clip) * advantages).mean()
+
+
+def ppo_loss(log_probs: torch.Tensor, old_log_probs: torch.Tensor, advantages: torch.Tensor, values: torch.Tensor,
+             old_values: torch.Tensor, entropies: torch.Tensor, clip: float, value_coef: float,
+             entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """PPO's whole loss on one minibatch: ``(loss, policy_loss, value_loss)``, scalar tensors (the parts for the logs).
+
+    loss = clipped surrogate + value_coef * value loss - entropy_coef * mean entropy. The surrogate takes the
+    minibatch's advantages normalised to mean 0 and standard deviation 1 (one sample has no spread: kept as
+    it is); the value regresses the returns advantages + old_values, the advantages as they came (a return
+    is in the rewards' units, not the normalised ones'). The entropy is subtracted: minimising the loss
+    raises it. Every input is ``(batch,)``; the old log-probabilities, advantages and old values are data.
+    """
+    returns = advantages + old_values
+    if len(advantages) > 1:
+        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    policy_loss = clipped_surrogate_loss(log_probs, old_log_probs, advantages, clip)
+    value_loss = (values - returns).pow(2).mean()
+    loss = policy_loss + value_coef * value_loss - entropy_coef * entropies.mean()
+    return loss, policy_loss, value_loss

@@ -18,6 +18,9 @@ def epsilon_greedy(q_values: np.ndarray, epsilon: float, rng: np.random.Generato
     ``q_values``: ``(n_actions,)``, the Q-table row of the current state.
     Ties between greedy actions are broken at random: with ``argmax`` an
     all-zero table would always pick action 0 and never explore the others.
+    The draws, in this order: ``rng.random()`` for the epsilon coin, then one
+    ``rng.integers`` to explore or one ``rng.choice`` among the best to exploit
+    (a seeded run's actions then come out the same in every solution).
     """
     if rng.random() < epsilon:
         return int(rng.integers(len(q_values)))

@@ -24,7 +24,7 @@ def epsilon_greedy_action(seed: int) -> dict:
     """The greedy action on each observation, and the argmin that a reversed comparison picks."""
     q_net, observations = acting_inputs(seed)
     with torch.no_grad():
-        q_values = q_net(torch.as_tensor(observations))
+        q_values = q_net(observations).cpu()
     return {"greedy": q_values.argmax(dim=1).numpy(), "argmin": q_values.argmin(dim=1).numpy()}
 
 

@@ -1,5 +1,5 @@
 """Answers of notebook 07's checks: the elite update, returns-to-go, REINFORCE's loss, generalised
-advantages and PPO's clipped surrogate, with the formulas of the usual mistakes."""
+advantages, PPO's clipped surrogate and its whole loss, with the formulas of the usual mistakes."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from rl_course.checks.policy_gradients import (
     advantage_inputs,
     elite_inputs,
     loss_inputs,
+    ppo_loss_inputs,
     returns_inputs,
     surrogate_inputs,
 )
@@ -82,6 +83,9 @@ def generalized_advantages(seed: int) -> dict:
     wrong = {
         "bootstraps from a terminal state: delta_t = r_t + gamma (1 - terminated_t) V(s_(t+1)) - V(s_t)":
             backwards(rewards + gamma * next_values - values, gamma * lam, done),
+        "treats a truncation as a termination: a truncated step still bootstraps from next_values[t] (the time "
+        "limit cut the episode, its last state has a future); mask the bootstrap with terminated alone":
+            backwards(rewards + gamma * (1 - done) * next_values - values, gamma * lam, done),
         "sums across an episode's end; (1 - done_t), done_t = terminated or truncated, stops the sum":
             backwards(deltas, gamma * lam, torch.zeros_like(done)),
         "stops the sum only at terminations; a truncated episode ends there too (the next step is another "
@@ -123,3 +127,56 @@ def clipped_surrogate_loss(seed: int) -> dict:
             "has the wrong sign: the loss is minus the objective":
                 torch.min(ratio * advantages, clipped * advantages).mean().item(),
             "sums over the batch; take the mean": -torch.min(ratio * advantages, clipped * advantages).sum().item()}}
+
+
+def ppo_loss(seed: int) -> dict:
+    _, _, log_probs, old_log_probs, advantages, values, old_values, entropies, clip, value_coef, entropy_coef = \
+        ppo_loss_inputs(seed)
+    surrogate = policy_gradients.clipped_surrogate_loss
+    with torch.no_grad():
+        centred = advantages - advantages.mean()
+        by_spread = {"sample": centred / (advantages.std() + 1e-8),
+                     "population": centred / (advantages.std(correction=0) + 1e-8)}
+        returns = advantages + old_values
+        value_loss = (values - returns).pow(2).mean()
+        bonus = entropy_coef * entropies.mean()
+        answers = {}
+        for spread, normalised in by_spread.items():
+            policy_loss = surrogate(log_probs, old_log_probs, normalised, clip)
+            loss = policy_loss + value_coef * value_loss - bonus
+            answers[f"{spread}_std"] = {"loss": loss.item(), "policy_loss": policy_loss.item(),
+                                        "value_loss": value_loss.item()}
+            answers[f"{spread}_loss_mistakes"] = {
+                "adds the entropy bonus; subtract it (- entropy_coef * entropy): minimising the loss must raise the "
+                "entropy": (policy_loss + value_coef * value_loss + bonus).item(),
+                "leaves out value_coef; the value loss enters weighted": (policy_loss + value_loss - bonus).item(),
+                "leaves out entropy_coef; the entropy enters weighted": (policy_loss + value_coef * value_loss
+                                                                          - entropies.mean()).item(),
+                "leaves out the entropy bonus; subtract entropy_coef * mean entropy":
+                    (policy_loss + value_coef * value_loss).item(),
+                "subtracts the value loss; add it, weighted by value_coef":
+                    (policy_loss - value_coef * value_loss - bonus).item()}
+        sample = by_spread["sample"]
+        answers["policy_mistakes"] = {
+            "uses the advantages as they came; normalise them to mean 0 and std 1 for the surrogate":
+                surrogate(log_probs, old_log_probs, advantages, clip).item(),
+            "only centres the advantages; divide by their std as well": surrogate(log_probs, old_log_probs, centred,
+                                                                                  clip).item(),
+            "only scales the advantages; subtract their mean as well":
+                surrogate(log_probs, old_log_probs, advantages / (advantages.std() + 1e-8), clip).item(),
+            "has the wrong sign: the surrogate is maximised, so its loss is clipped_surrogate_loss as it is":
+                -surrogate(log_probs, old_log_probs, sample, clip).item()}
+        answers["value_mistakes"] = {
+            "regresses V on returns from the normalised advantages; the returns are advantages + old_values, the "
+            "advantages as they came": (values - (sample + old_values)).pow(2).mean().item(),
+            "regresses V on the advantages; its target is the return, advantages + old_values":
+                (values - advantages).pow(2).mean().item(),
+            "regresses V on the old values; its target is the return, advantages + old_values":
+                (values - old_values).pow(2).mean().item(),
+            "halves the squared error; here the value loss is the mean squared error, value_coef weighs it":
+                0.5 * value_loss.item(),
+            "sums the squared errors; take their mean": (values - returns).pow(2).sum().item(),
+            "takes the absolute error; the value loss is the mean squared error":
+                (values - returns).abs().mean().item()}
+        answers["one_sample_policy_loss"] = surrogate(log_probs[:1], old_log_probs[:1], advantages[:1], clip).item()
+    return answers

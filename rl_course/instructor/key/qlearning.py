@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl_course.checks.qlearning import EpisodeRules, sarsa_inputs, schedule_settings, update_inputs
+from rl_course.checks.qlearning import EpisodeRules, draw_order_inputs, sarsa_inputs, schedule_settings, update_inputs
 from rl_course.lessons import qlearning
 
 
@@ -92,6 +92,11 @@ def _update_answers(reference, mistakes: dict, with_next_action: bool, seed: int
             wrong[message].append(mistake(q_table, args))
     return {"old": np.array(old), "updated": np.array(updated), "errors": np.array(errors),
             "alphas": np.array(alphas), "mistakes": {message: np.array(v) for message, v in wrong.items()}}
+
+
+def epsilon_greedy_draws(seed: int) -> list[int]:
+    rows, epsilon, generator = draw_order_inputs(seed)
+    return [qlearning.epsilon_greedy(row, epsilon, generator) for row in rows]
 
 
 def q_learning_update(seed: int) -> dict:
