@@ -60,9 +60,14 @@ def forgets_the_new_frame(stack, frame):
     return stack.clone()
 
 
+def one_frame_repeated(stack, frame):
+    return frame.reshape(1, 1, *frame.shape).repeat(1, stack.shape[1], 1, 1)
+
+
 # the mistakes the frame_stack check catches in next_frame_stack, and the phrase of its message
 @pytest.mark.parametrize("mistake, phrase", [
     (newest_first, "the newest frame is put first"),
+    (one_frame_repeated, "one frame repeated"),
     (keeps_oldest, "overwrites the newest"),
     (in_place, "changed the previous stack in place"),
     (wrong_dimension, r"wrong_dimension\(tensor\(shape=\(1, 4, 84, 84\), dtype=torch.uint8\), .* raised RuntimeError"),

@@ -31,6 +31,7 @@ def test_each_check_accepts_the_solution(check_function, solution, capsys):
     (lambda raw, low, high: torch.tanh(raw) * high, "scales tanh by high only"),
     (lambda raw, low, high: ddpg.squash_to_bounds(raw, low, high).detach(), "carry no gradient"),
     (lambda raw, low, high: low + torch.sigmoid(raw) * (high - low), "squashes with a sigmoid"),
+    (lambda raw, low, high: ddpg.squash_to_bounds(torch.tanh(raw), low, high), "squashes twice"),
     (lambda raw, low, high: low + (torch.tanh(raw) + 1) * (high - low), "mind the / 2"),
     (lambda raw, low, high: torch.tanh(raw) * (high - low) / 2, "the + low"),
 ])

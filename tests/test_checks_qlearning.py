@@ -135,6 +135,13 @@ def no_discount(q, s, a, r, s2, terminated, alpha, gamma):
     return qlearning.q_learning_update(q, s, a, r, s2, terminated, alpha, 1.0)
 
 
+def adds_the_target(q, s, a, r, s2, terminated, alpha, gamma):
+    target = r + (0 if terminated else gamma * q[s2].max())
+    error = target - q[s, a]
+    q[s, a] += alpha * target
+    return error
+
+
 def uses_min(q, s, a, r, s2, terminated, alpha, gamma):
     error = r + (0 if terminated else gamma * q[s2].min()) - q[s, a]
     q[s, a] += alpha * error
@@ -205,6 +212,7 @@ def test_q_learning_update_accepts_the_solution(capsys):
     (wrong_sign, "wrong sign"),
     (no_discount, "drops the discount"),
     (uses_min, "uses min"),
+    (adds_the_target, "adds alpha times the target"),
     (copies_table, "update it in place"),
     (returns_nothing, "return the TD error"),
     (returns_scaled_error, "returns alpha * TD error"),

@@ -59,6 +59,10 @@ def frame_stack(initial_frame_stack, next_frame_stack, seed: int = 0) -> None:
             if equal(got[0], frame) and equal(got[1:], expected[t - 1][:-1]):
                 raise AssertionError(f"{name}: the newest frame is put first; it goes last (index -1), the "
                                      "oldest drops out at index 0")
+            if all(equal(slot, frame) for slot in got):
+                raise AssertionError(f"{name}: every slot of the stack holds the new frame, one frame repeated: the "
+                                     "network cannot see motion; keep the previous stack's newest k-1 frames "
+                                     "(stack[:, 1:]) and append the new one")
             if equal(got[:-1], expected[t - 1][:-1]):
                 raise AssertionError(f"{name}: it keeps the first k-1 frames and overwrites the newest; drop the "
                                      "oldest (stack[:, 1:]) and append the new frame")

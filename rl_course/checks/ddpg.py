@@ -41,7 +41,9 @@ def squash_to_bounds(student, seed: int = 0) -> None:
         raise AssertionError(f"{name}: clamping has zero gradient outside the bounds, so a saturated actor "
                              "stops learning; squash with tanh, then map [-1, 1] onto [low, high]")
     expect(actions.detach().numpy(), key["expected"], what=name, atol=1e-5, mistakes={
-        "squashes with a sigmoid; tanh(raw) in [-1, 1], then map -1 to low and +1 to high": key["sigmoid"]})
+        "squashes with a sigmoid; tanh(raw) in [-1, 1], then map -1 to low and +1 to high": key["sigmoid"],
+        "squashes twice, tanh(tanh(raw)): the actions never reach the bounds, and the gradient shrinks at both "
+        "tanh; apply tanh once, to the raw output": key["twice"]})
     passed(name, "tanh, then an affine map onto [low, high], with gradient")
 
 

@@ -23,7 +23,8 @@ def squash_to_bounds(seed: int) -> dict:
     with torch.no_grad():
         return {"expected": ddpg.squash_to_bounds(raw, low, high).numpy(),
                 "tanh_times_high": (torch.tanh(raw) * high).numpy(), "clamped": torch.clamp(raw, low, high).numpy(),
-                "sigmoid": (low + torch.sigmoid(raw) * (high - low)).numpy()}
+                "sigmoid": (low + torch.sigmoid(raw) * (high - low)).numpy(),
+                "twice": ddpg.squash_to_bounds(torch.tanh(raw), low, high).numpy()}
 
 
 def squash_to_bounds_edge_cases(seed: int) -> list:

@@ -36,10 +36,19 @@ def _discounted_reward(q_table, args, value_of_next):
     return args["gamma"] * (args["reward"] + (0.0 if args["terminated"] else value_of_next(q_table, args)))
 
 
+def _added(target_of):
+    """The Q(s, a) of an update that adds alpha times the target instead of moving towards it."""
+    def wrong(q_table, args):
+        return q_table[args["state"], args["action"]] + args["alpha"] * target_of(q_table, args)
+    return wrong
+
+
 def _common_mistakes(value_of_next, from_state, target: str, written: str) -> dict:
     """The mistakes either TD update can make with its bootstrap ``value_of_next`` (``target`` in words,
     ``written`` as in r + gamma ...); ``from_state`` is that bootstrap taken at the current state."""
     return {
+        "adds alpha times the target instead of moving towards it: Q(s, a) += alpha (target - Q(s, a))":
+            _added(lambda q, args: args["reward"] + _future(q, args, value_of_next)),
         "drops the discount: the next state's value is multiplied by gamma":
             _moved_towards(lambda q, args: args["reward"] + (0.0 if args["terminated"] else value_of_next(q, args))),
         f"bootstraps from the current state s; the target uses the next state: {target}":
