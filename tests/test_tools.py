@@ -375,6 +375,10 @@ def test_finalists_meet_again_on_the_validation_games_and_the_best_there_is_ship
     assert (choice["finalist_validation"][0] < 100 < choice["finalist_validation"][1]
             and choice["validation_seconds"] > 0)
 
+    tested = training.finalists_on_test("tiny", finals, choice, snapshots, env)["finalist_test"]
+    assert tested.shape == (2,) and tested[0] < 100 < tested[1]  # the test's games tell them apart as well
+    assert training.finalists_on_test("tiny", entry, {"shipped_step": 200}, snapshots, env) == {}
+
     (snapshots / "step300.pt").unlink()
     with pytest.raises(FileNotFoundError, match=r"steps \[300\] are not in .*remove its checkpoint"):
         training.choose_snapshot("tiny", finals, metrics, snapshots, env)

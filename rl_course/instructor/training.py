@@ -97,7 +97,7 @@ def _train_deep(name: str, entry: dict, build, checkpoint_dir: Path | None) -> d
             if keep_best:
                 choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
                 ship_snapshot(snapshots / f"step{choice['shipped_step']}.pt", entry["weights"])
-                arrays.update(choice)
+                arrays.update(choice, **finalists_on_test(name, entry, choice, snapshots, eval_env))
                 if "final_weights" in entry:  # the last evaluation's weights too, to compare with the chosen ones
                     ship_snapshot(snapshots / f"step{int(eval_steps[-1])}.pt", entry["final_weights"])
             else:
@@ -127,6 +127,7 @@ def _train_ppo(name: str, entry: dict, checkpoint_dir: Path | None) -> dict:
                           snapshot_names=[entry["policy_network"]])
     choice = choose_snapshot(name, entry, metrics, snapshots, eval_env)
     ship_snapshot(snapshots / f"step{choice['shipped_step']}.pt", entry["weights"])
+    choice.update(finalists_on_test(name, entry, choice, snapshots, eval_env))
     eval_steps, returns = metrics.series("eval_return")
     if "final_weights" in entry:  # the last evaluation's weights too, to compare with the chosen ones
         ship_snapshot(snapshots / f"step{int(eval_steps[-1])}.pt", entry["final_weights"])
@@ -182,6 +183,18 @@ def choose_snapshot(name: str, entry: dict, metrics: MetricsLog, snapshots: Path
     return {"shipped_step": finalists[int(np.argmax(means))],  # the first of a tie: the better screened
             "finalist_steps": finalists, "finalist_validation": np.asarray(means, dtype=np.float32),
             "validation_seconds": time.perf_counter() - started}
+
+
+def finalists_on_test(name: str, entry: dict, choice: dict, snapshots: Path, env: gym.Env) -> dict:
+    """Each finalist of ``choice`` (:func:`choose_snapshot`'s) played on the test's games, once the choice is
+    made: ``{"finalist_test": means}`` beside ``finalist_validation``, to show how far the validation's
+    mean predicts the test's for the chosen weights and the others. Reported only; nothing is chosen by it."""
+    if "finalist_steps" not in choice:
+        return {}
+    seeds = range(pretrained.DEFAULT_EVALUATION_SEED, pretrained.DEFAULT_EVALUATION_SEED + TEST_GAMES)
+    means = [evaluate(env, pretrained.network_policy(entry, pretrained.policy_network(
+        name, entry, snapshots / f"step{step}.pt")), seeds).mean for step in choice["finalist_steps"]]
+    return {"finalist_test": np.asarray(means, dtype=np.float32)}
 
 
 DEEP_BUILDERS = {"dqn": dqn.build_dqn_agent, "ddpg": ddpg.build_ddpg_agent, "td3": td3.build_td3_agent}
