@@ -106,6 +106,16 @@ def policy_gradient_loss(student, seed: int = 0) -> None:
     passed(name, "-mean(log pi(a|s) (G - b)), the baseline without gradient")
 
 
+def run_keeping_inputs(name: str, student, tensors, others, remedy: str):
+    """The student's result on ``(*tensors, *others)``, refused where it wrote into one of the tensors (a rollout's
+    own, in the library)."""
+    kept = [tensor.clone() for tensor in tensors]
+    result = run_student(student, *tensors, *others)
+    if not all(torch.equal(tensor, before) for tensor, before in zip(tensors, kept)):
+        raise AssertionError(f"{name}: it changed its inputs in place; {remedy}")
+    return result
+
+
 def advantage_inputs(seed: int) -> tuple:
     """A rollout of 6 steps in 3 environments: rewards, values, next values, terminated, truncated, gamma, lambda.
 
@@ -124,11 +134,8 @@ def generalized_advantages(student, seed: int = 0) -> None:
     name = "generalized_advantages"
     inputs = advantage_inputs(seed)
     key = answer("policy_gradients.generalized_advantages", seed=seed)
-    kept = [tensor.clone() for tensor in inputs[:5]]
-    got = run_student(student, *inputs)
-    if not all(torch.equal(tensor, before) for tensor, before in zip(inputs[:5], kept)):
-        raise AssertionError(f"{name}: it changed its inputs in place; write the advantages into a new tensor "
-                             "(torch.zeros_like(rewards))")
+    got = run_keeping_inputs(name, student, inputs[:5], inputs[5:],
+                             "write the advantages into a new tensor (torch.zeros_like(rewards))")
     if not isinstance(got, torch.Tensor) or got.shape != (6, 3):
         raise AssertionError(f"{name}: return a tensor of the rollout's shape (T, n_envs) = (6, 3)")
     expect(got.detach().numpy(), key["expected"], what=name, atol=1e-5, mistakes=key["mistakes"])
@@ -177,11 +184,8 @@ def ppo_loss(student, seed: int = 0) -> None:
     name = "ppo_loss"
     policy, value, *inputs = ppo_loss_inputs(seed)
     key = answer("policy_gradients.ppo_loss", seed=seed)
-    kept = [tensor.clone() for tensor in inputs[:6]]
-    result = run_student(student, *inputs)
-    if not all(torch.equal(tensor, before) for tensor, before in zip(inputs[:6], kept)):
-        raise AssertionError(f"{name}: it changed its inputs in place (advantages -= ... changes the rollout's "
-                             "own tensor); normalise into a new tensor")
+    result = run_keeping_inputs(name, student, inputs[:6], inputs[6:], "advantages -= ... changes the rollout's "
+                                "own tensor: normalise into a new tensor")
     if not (isinstance(result, tuple) and len(result) == 3
             and all(isinstance(part, torch.Tensor) and part.dim() == 0 for part in result)):
         raise AssertionError(f"{name}: return three scalar tensors, (loss, policy_loss, value_loss)")
