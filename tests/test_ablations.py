@@ -118,18 +118,20 @@ def test_an_unknown_switch_is_named_with_the_known_ones():
         ablations.runs_of({"twin Q": {"single": {"twinq": False}}})
 
 
-def test_every_registry_ablation_block_names_known_switches_and_loads_or_says_how_to_make_it():
-    blocks = {name: entry["ablations"] for name, entry in pretrained.registry().items() if "ablations" in entry}
-    assert "carracing-td3" in blocks
-    for name, block in blocks.items():
-        assert block["command"] == f"python -m rl_course.pretrained ablate {name}"
+def test_every_registry_block_of_a_td3_entry_names_known_switches_and_loads_or_says_how_to_make_it():
+    blocks = {(name, block_name): entry[block_name] for name, entry in pretrained.registry().items()
+              if entry["algorithm"] == "td3" for block_name in ablations.BLOCKS if block_name in entry}
+    assert {("carracing-td3", block_name) for block_name in ablations.BLOCKS} <= set(blocks)
+    for (name, block_name), block in blocks.items():
+        chosen = "" if block_name == "ablations" else f" --block {block_name}"
+        assert block["command"].startswith(f"python -m rl_course.pretrained ablate {name}{chosen}")
         ablations.runs_of(block["studies"])
-        if block["wall_time_s"] is None:  # defined, not run yet: a clear error, no stale file
+        if block.get("wall_time_s") is None:  # defined, not run yet: a clear error, no stale file
             with pytest.raises(FileNotFoundError, match=f"reproduce it with `{block['command']}`"):
-                ablations.load_ablations(name)
+                ablations.load_ablations(name, block_name)
             continue
         assert block["wall_time_s"] > 0 and block["hardware"]
-        for variant in ablations.load_ablations(name).values():
+        for variant in ablations.load_ablations(name, block_name).values():
             assert list(variant.seeds) == block["seeds"]
             for (steps, returns), (episode_steps, _) in zip(variant.curves["eval_return"],
                                                            variant.curves["episode_return"]):
