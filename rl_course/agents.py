@@ -268,6 +268,16 @@ class Agent(ABC):
             self._restore(before, "the state before loading")
             raise
 
+    def resume(self, checkpoint: str | Path | None) -> str:
+        """Continue the run saved at ``checkpoint`` where that file exists (a run stopped part-way, in any
+        session), so that ``train`` goes on from its step; returns the line to print, saying which it was."""
+        if checkpoint is not None and Path(checkpoint).exists():
+            self.load_checkpoint(checkpoint)
+            return f"continuing the run from step {self.total_time_step:,} (delete {checkpoint} to start afresh)"
+        if checkpoint is not None:
+            return f"a new run from step 0, checkpointed to {checkpoint}: running the cell again continues it"
+        return "a new run from step 0; running the cell again starts another (the homework budget continues one)"
+
     def state_to_roll_back(self) -> dict:
         """A copy of :meth:`resumable_state` that a failed load puts back."""
         return copy.deepcopy(self.resumable_state())

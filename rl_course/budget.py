@@ -12,7 +12,7 @@ The environment variable ``RL_COURSE_BUDGET`` selects the budget:
   set (see ``notebooks/conftest.py``), so ``pytest --nbval`` takes minutes;
 - ``lab``, the default: each notebook's own trainings and experiments take at
   most 20 minutes of a 2-core laptop CPU, and show learning;
-- ``homework``: opt-in, where a notebook offers it (05): the run that reaches the graded agent test's baseline,
+- ``homework``: opt-in, where a notebook offers it (05, 06): the run that reaches the graded agent test's baseline,
   checkpointed as it goes, so that running its cell again continues it; elsewhere the lab budget;
 - ``full``: the course's long runs, hours for notebooks 05 and 07 (the shipped runs themselves in 01, 02, 04,
   05 and 07; in 03 and 06 longer runs than the lab's, shorter than the shipped ones).
@@ -58,7 +58,8 @@ class Budget:
 
         At the lab budget the rate is the one measured there, the entry's ``lab_timing``
         (``{"steps", "seconds", "hardware", "measured"}``: the whole notebook at the lab budget,
-        timed, its trainings' steps over its seconds, so a little slower than the trainings alone).
+        timed, its trainings' steps over its seconds, so a little slower than the trainings alone); at the
+        homework budget, that of the entry's ``homework`` runs (``bench homework``, evaluations included).
         Otherwise, or where none was measured, it is the rate of the shipped run of the same agent,
         ``entry`` (its registry entry: steps, wall time and hardware, evaluations included). The
         progress bar then shows this machine's.
@@ -69,8 +70,13 @@ class Budget:
             entry: the registry entry (``rl_course.pretrained.entry_of``) whose runs measured the rate.
         """
         timing = entry.get("lab_timing") if self.name == "lab" else None
+        homework = entry.get("homework") if self.name == "homework" else None
         if timing:
             rate, source = timing["steps"] / timing["seconds"], f"the lab budget's rate on {timing['hardware']}"
+        elif homework:
+            steps_run = sum(run["evaluations"][-1][0] for run in homework["runs"])
+            rate = steps_run / sum(60 * run["wall_minutes"] for run in homework["runs"])
+            source = f"the homework runs' rate on {homework['hardware']}"
         else:
             rate, source = entry["steps"] / entry["wall_time_s"], f"the shipped run's rate on {entry['hardware']}"
         minutes = steps / rate / 60

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import gymnasium as gym
@@ -121,6 +122,38 @@ def lab_report(test: AgentTest, games: Evaluation) -> str:
     else:
         lines.append(f"({len(games.seeds)} of the test's {len(test.seeds)} games: no points are counted)")
     return "\n".join(lines)
+
+
+def held(evaluations: list, baseline: float) -> list | None:
+    """The first evaluation ``(step, minutes, mean)`` at ``baseline`` or above whose next one is too: where a run
+    holds it, not where one lucky evaluation touched it."""
+    return next((one for one, following in pairwise(evaluations)
+                 if one[2] >= baseline and following[2] >= baseline), None)
+
+
+def homework_report(test: AgentTest, lab_steps: int) -> str:
+    """The registry's homework runs of ``test``'s agent (``bench homework``), one line a seed: its mean on the
+    unseen games at the lab budget's ``lab_steps``, where it first reached the test's full marks, where it held
+    them, or what it reached instead; then the machine that measured them."""
+    record, baseline = pretrained.entry_of(test.entry)["homework"], test.full_marks_at
+    lines = [f"{record['steps']:,} agent steps at most, evaluated every {record['every']:,} on 10 games no notebook "
+             f"plays (seeds {record['tracks'][0]:,} to {record['tracks'][1]:,}); a run stopped once two "
+             f"evaluations in a row held {baseline:g}"]
+    for run in record["runs"]:
+        evaluations = run["evaluations"]
+        at_lab = next(mean for step, _, mean in evaluations if step == lab_steps)
+        first = next((one for one in evaluations if one[2] >= baseline), None)
+        kept = held(evaluations, baseline)
+        best = max(evaluations, key=lambda one: one[2])
+        line = f"seed {run['seed']}: at {lab_steps:,} steps {at_lab:6.1f}; "
+        if first is None:
+            line += f"{baseline:g} not reached, best {best[2]:.1f} at {best[0]:,} ({best[1]} min of training)"
+        else:
+            line += f"{baseline:g} first at {first[0]:,} steps ({first[1]} min of training); " + (
+                f"held from {kept[0]:,} ({kept[1]} min)" if kept else
+                f"not held: {evaluations[-1][2]:.1f} at {evaluations[-1][0]:,}")
+        lines.append(line + f"; {run['wall_minutes']} min in all, evaluations included")
+    return "\n".join(lines + [f"measured on {record['hardware']}"])
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -81,6 +81,17 @@ def test_a_resumed_run_continues_exactly_like_the_uninterrupted_one(tmp_path):
     assert np.array_equal(uninterrupted.replay_buffer.observations, resumed.replay_buffer.observations)
 
 
+def test_resume_continues_a_saved_run_and_says_so_and_otherwise_starts_a_new_one(tmp_path):
+    checkpoint = tmp_path / "homework.pt"
+    first = make_dqn()
+    assert first.resume(checkpoint).startswith("a new run from step 0, checkpointed to")
+    first.train(300, warmup_steps=100, checkpoint_path=checkpoint, checkpoint_every=150, progress=False)
+    again = make_dqn()
+    assert again.resume(checkpoint) == f"continuing the run from step 300 (delete {checkpoint} to start afresh)"
+    assert again.total_time_step == 300
+    assert make_dqn().resume(None).startswith("a new run from step 0; running the cell again starts another")
+
+
 def test_a_checkpoint_counts_the_training_time_up_to_itself(tmp_path, monkeypatch):
     """Resumed from a checkpoint, a run's time must not lose the steps since its last evaluation."""
     agent, clock = make_dqn(), [0.0]

@@ -48,6 +48,16 @@ def test_at_the_lab_budget_a_training_cell_announces_the_rate_measured_there(cap
     assert "about 2 min at 60 steps/s (the shipped run's rate on a 2-core laptop)" in capsys.readouterr().out
 
 
+def test_at_the_homework_budget_a_training_cell_announces_the_homework_runs_rate(capsys):
+    entry = {"steps": 6_000, "wall_time_s": 100.0, "hardware": "a 2-core laptop",
+             "homework": {"hardware": "a third laptop", "runs": [
+                 {"evaluations": [[1_000, 0.5, 10.0], [2_000, 1.0, 20.0]], "wall_minutes": 1.0},
+                 {"evaluations": [[1_000, 0.5, 10.0], [4_000, 2.0, 20.0]], "wall_minutes": 2.0}]}}
+    rl_course.Budget("homework").announce("the homework run", 30_000, entry)
+    assert capsys.readouterr().out == ("the homework run: 30,000 steps at the homework budget, about 15 min at 33 "
+                                       "steps/s (the homework runs' rate on a third laptop)\n")
+
+
 @pytest.mark.parametrize("chosen, expected", [(None, "quick"), ("full", "full")])
 def test_pytest_runs_notebooks_quick_unless_told_otherwise(chosen, expected):
     """notebooks/conftest.py, which pytest loads before starting the notebook kernels."""

@@ -53,6 +53,24 @@ def test_a_notebook_without_an_agent_test_is_named_with_those_that_have_one():
         graded_agent.agent_test("04_ddpg")
 
 
+def test_the_homework_report_says_where_each_run_reached_held_or_missed_the_baseline(monkeypatch):
+    entry = {**pretrained.entry_of("bipedal-td3"), "homework": {
+        "steps": 40_000, "every": 10_000, "tracks": [60_000, 60_009], "hardware": "a laptop", "runs": [
+            {"seed": 0, "evaluations": [[10_000, 1.0, 50.0], [20_000, 2.0, 310.0], [30_000, 3.0, 320.0]],
+             "wall_minutes": 3.5},
+            {"seed": 1, "evaluations": [[10_000, 1.0, 40.0], [20_000, 2.0, 301.0], [30_000, 3.0, 200.0],
+                                        [40_000, 4.0, 250.0]], "wall_minutes": 4.5},
+            {"seed": 2, "evaluations": [[10_000, 1.0, 20.0], [20_000, 2.0, 120.0], [30_000, 3.0, 90.0],
+                                        [40_000, 4.0, 80.0]], "wall_minutes": 4.5}]}}
+    monkeypatch.setattr(graded_agent.pretrained, "entry_of", lambda name: entry)
+    lines = graded_agent.homework_report(graded_agent.agent_test("06_td3_bipedal"), lab_steps=10_000).splitlines()
+    assert lines[1] == ("seed 0: at 10,000 steps   50.0; 300 first at 20,000 steps (2.0 min of training); held from "
+                        "20,000 (2.0 min); 3.5 min in all, evaluations included")
+    assert "300 first at 20,000 steps (2.0 min of training); not held: 250.0 at 40,000" in lines[2]
+    assert "300 not reached, best 120.0 at 20,000 (2.0 min of training)" in lines[3]
+    assert lines[-1] == "measured on a laptop"
+
+
 def test_the_lab_report_lists_each_game_in_frames_then_the_average_and_the_points():
     games = Evaluation(CARRACING.seeds, np.linspace(250, 450, 10), np.full(10, 250))
     lines = graded_agent.lab_report(CARRACING, games).splitlines()

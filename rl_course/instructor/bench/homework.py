@@ -17,13 +17,12 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from itertools import pairwise
 
 import torch
 
 from rl_course import pretrained, td3
 from rl_course.arguments import positive_int
-from rl_course.graded_agent import AGENT_TESTS
+from rl_course.graded_agent import AGENT_TESTS, held
 
 UNSEEN_TRACKS = range(60_000, 60_010)
 BASELINE = 300
@@ -43,19 +42,13 @@ def reach_baseline(notebook: str, seed: int, max_steps: int, every: int) -> dict
         evaluations.append((end, round(agent.train_seconds / 60, 1), round(mean, 1)))
         print(f"{notebook} seed {seed}: step {end:,}, {agent.train_seconds / 60:.1f} min, unseen tracks {mean:.1f}",
               flush=True)
-        if held(evaluations):
+        if held(evaluations, BASELINE):
             break
     first = next((evaluation for evaluation in evaluations if evaluation[2] >= BASELINE), None)
-    kept = held(evaluations)
+    kept = held(evaluations, BASELINE)
     return {"seed": seed, "first_step": first and first[0], "first_minutes": first and first[1],
             "held_step": kept and kept[0], "held_minutes": kept and kept[1], "evaluations": evaluations,
             "wall_minutes": round((time.perf_counter() - started) / 60, 1)}
-
-
-def held(evaluations: list[tuple]) -> tuple | None:
-    """The first evaluation at the baseline whose next one is at it too: where the run holds it."""
-    return next((one for one, following in pairwise(evaluations)
-                 if one[2] >= BASELINE and following[2] >= BASELINE), None)
 
 
 def main(argv: list[str] | None = None) -> None:
