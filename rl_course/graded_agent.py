@@ -153,7 +153,7 @@ def homework_report(test: AgentTest, lab_steps: int) -> str:
                 f"held from {kept[0]:,} ({kept[1]} min)" if kept else
                 f"not held: {evaluations[-1][2]:.1f} at {evaluations[-1][0]:,}")
         lines.append(line + f"; {run['wall_minutes']} min in all, evaluations included")
-    return "\n".join(lines + [f"measured on {record['hardware']}"])
+    return "\n".join([*lines, f"measured on {record['hardware']}"])
 
 
 def main(argv: list[str] | None = None) -> None:
