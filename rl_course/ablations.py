@@ -19,12 +19,13 @@ short runs of the entry's recipe with a change or two (``n_step``, ``shift``, ``
 exploration schedule), chosen between before a long run is spent on one. Its ``recipe`` (settings over
 the entry's) keeps the recipe it started from when the entry's changes after it; its runs keep their
 exploration schedule (``"constant_noise": false``) and end with a test on ``test_episodes`` tracks from
-``test_seed``, on the task's own reward, its mean kept as ``test_return`` (and a car's mean speed as
-``test_speed``): ``python -m rl_course.pretrained ablate NAME --block pilots``.
+``test_seed``, on the task's own reward, its mean kept as ``test_return`` (and a car's mean speed and
+brake as ``test_speed`` and ``test_brake``): ``python -m rl_course.pretrained ablate NAME --block pilots``.
 
 The entry's ``"decline"`` block has the pilots' shape, run longer: the entry's recipe against changes
 that could each stop a long run's late decline (the learning rates' decay ``lr_end_fraction``, the
-critics' ``critic_layer_norm`` and ``critic_weight_decay``, the targets' rate ``tau``), each tested on
+critics' ``critic_layer_norm`` and ``critic_weight_decay``, the targets' rate ``tau``, the actor's
+``saturation_penalty``), each tested on
 tracks of its own: ``python -m rl_course.pretrained ablate NAME --block decline``.
 """
 
@@ -55,6 +56,7 @@ DIAGNOSTICS = ("estimated_value", "true_value", "roughness", "steering_spread", 
 # what a block with test_episodes keeps besides: its test's mean return (and on CarRacing the car's mean speed)
 TESTED = "test_return"
 TESTED_SPEED = "test_speed"
+TESTED_BRAKE = "test_brake"
 SWEEP = np.linspace(-1.0, 1.0, 21)  # the steering values along which roughness looks at the critic
 PROBED_STATES = 256  # memory states roughness averages over
 
@@ -144,8 +146,8 @@ def diagnose(agent, env, seeds, warmup_steps: int) -> dict[str, float]:
 @dataclass(frozen=True)
 class Variant:
     """One variant's runs, one per seed: ``curves[metric][k]`` is seed k's ``(steps, values)`` of a metric of
-    :data:`LOGGED`, ``measured[name][k]`` its :func:`diagnose` figure (and its test's, :data:`TESTED` and
-    :data:`TESTED_SPEED`),
+    :data:`LOGGED`, ``measured[name][k]`` its :func:`diagnose` figure (and its test's, :data:`TESTED`,
+    :data:`TESTED_SPEED` and :data:`TESTED_BRAKE`),
     ``seconds[k]`` what its training and evaluations took."""
 
     seeds: tuple[int, ...]

@@ -164,3 +164,22 @@ def test_pilots_keep_their_recipe_s_noise_schedule_change_the_recipe_and_end_wit
     refusal = r"tiny: ablations need a td3 entry \(or, for pilots, a ppo entry\) with an 'ablations' block"
     with pytest.raises(pretrained.EntryError, match=refusal):
         instructor_ablations.ablate("tiny", tmp_path / "runs")
+
+
+def test_a_car_s_test_keeps_its_mean_speed_and_brake_beside_the_return(tmp_path, monkeypatch):
+    entry = json.loads(json.dumps(pretrained.entry_of("carracing-td3")))  # a deep copy
+    entry.update(steps=120, eval_every=60, eval_episodes=1, checkpoint_every=60)  # a critic loss logged at 100
+    entry["env_kwargs"]["max_episode_steps"] = 80  # frames: 20 agent steps a track
+    entry["hyperparameters"].update(hidden=[8], buffer_size=100, warmup_steps=20, batch_size=4)
+    entry["decline"] = {"studies": {"late decline": {"today's recipe": {}}}, "constant_noise": False, "steps": 120,
+                        "eval_every": 60, "eval_episodes": 1, "test_episodes": 1, "test_seed": 32_000, "seeds": [0],
+                        "file": "tiny-decline.npz", "command": "python -m rl_course.pretrained ablate tiny"}
+    registry = tmp_path / "registry.json"
+    registry.write_text(json.dumps({"tiny": entry}))
+    monkeypatch.setattr(pretrained, "FOLDER", tmp_path)
+    monkeypatch.setattr(pretrained, "REGISTRY", registry)
+    instructor_ablations.ablate("tiny", tmp_path / "runs", block_name="decline")
+    measured = ablations.load_ablations("tiny", "decline")["late decline", "today's recipe"].measured
+    assert {ablations.TESTED, ablations.TESTED_SPEED, ablations.TESTED_BRAKE} <= set(measured)
+    assert measured[ablations.TESTED_SPEED][0] >= 0
+    assert 0 <= measured[ablations.TESTED_BRAKE][0] <= entry["env_kwargs"]["max_brake"]

@@ -55,7 +55,8 @@ def train_run(entry: dict, block_name: str, switches: dict, seed: int,
         if entry.get("env_maker") == "carracing":  # a car's drives say besides how fast it went
             from rl_course.evaluation import drive_statistics
             drives = drive_statistics(agent.greedy_policy(), test_env, test_seeds)
-            measured[ablations.TESTED], measured[ablations.TESTED_SPEED] = map(float, drives[:, :2].mean(axis=0))
+            measured[ablations.TESTED], measured[ablations.TESTED_SPEED], measured[ablations.TESTED_BRAKE] = \
+                map(float, drives[:, :3].mean(axis=0))
         else:
             measured[ablations.TESTED] = agent.evaluate(test_seeds, test_env).mean
         seconds += time.perf_counter() - started
