@@ -53,7 +53,7 @@ SWITCHES = (*AGENT_SWITCHES, *HYPERPARAMETER_SWITCHES, "custom_reward")
 LOGGED = ("eval_return", "episode_return", "critic_loss1")
 # what diagnose measures at a run's end, each the quantity one trick acts on
 DIAGNOSTICS = ("estimated_value", "true_value", "roughness", "steering_spread", "useful_fraction")
-# what a block with test_episodes keeps besides: its test's mean return (and on CarRacing the car's mean speed)
+# what a block with test_episodes keeps besides: its test's mean return (on CarRacing the car's speed and brake too)
 TESTED = "test_return"
 TESTED_SPEED = "test_speed"
 TESTED_BRAKE = "test_brake"

@@ -25,12 +25,11 @@ from rl_course.arguments import positive_int
 from rl_course.graded_agent import AGENT_TESTS, held
 
 UNSEEN_TRACKS = range(60_000, 60_010)
-BASELINE = 300
 
 
 def reach_baseline(notebook: str, seed: int, max_steps: int, every: int) -> dict:
     """One seed's run: the evaluations ``(step, training minutes, mean)`` and the first step at the baseline."""
-    entry = pretrained.entry_of(AGENT_TESTS[notebook].entry)
+    entry, baseline = pretrained.entry_of(AGENT_TESTS[notebook].entry), AGENT_TESTS[notebook].full_marks_at
     h = entry["hyperparameters"]
     env = pretrained.make_env(entry, **entry.get("train_env_kwargs", {}))
     agent = td3.build_td3_agent(env, h, entry["steps"], seed)
@@ -42,10 +41,10 @@ def reach_baseline(notebook: str, seed: int, max_steps: int, every: int) -> dict
         evaluations.append((end, round(agent.train_seconds / 60, 1), round(mean, 1)))
         print(f"{notebook} seed {seed}: step {end:,}, {agent.train_seconds / 60:.1f} min, unseen tracks {mean:.1f}",
               flush=True)
-        if held(evaluations, BASELINE):
+        if held(evaluations, baseline):
             break
-    first = next((evaluation for evaluation in evaluations if evaluation[2] >= BASELINE), None)
-    kept = held(evaluations, BASELINE)
+    first = next((evaluation for evaluation in evaluations if evaluation[2] >= baseline), None)
+    kept = held(evaluations, baseline)
     return {"seed": seed, "first_step": first and first[0], "first_minutes": first and first[1],
             "held_step": kept and kept[0], "held_minutes": kept and kept[1], "evaluations": evaluations,
             "wall_minutes": round((time.perf_counter() - started) / 60, 1)}
@@ -67,7 +66,8 @@ def main(argv: list[str] | None = None) -> None:
                  if run["first_step"] else f"not reached within {args.max_steps:,} agent steps")
         kept = (f"held (two evaluations in a row) from {run['held_step']:,} ({run['held_minutes']} min)"
                 if run["held_step"] else "not held within the run")
-        print(f"seed {run['seed']}: the baseline of {BASELINE} on unseen tracks {first}; {kept}")
+        baseline = AGENT_TESTS[args.notebook].full_marks_at
+        print(f"seed {run['seed']}: the baseline of {baseline:g} on unseen tracks {first}; {kept}")
     print(json.dumps({"notebook": args.notebook, "threads": args.threads, "runs": runs}))
 
 
